@@ -1,0 +1,139 @@
+"""What every okbc task shares: the compiled-step contract and the Gymnasium wrapper around it.
+
+The compiled-step contract
+--------------------------
+Each task module defines, per variant, two numba ``@njit`` functions over a float64 state array::
+
+    step(state: float64[::1], action: int64) -> (next_state: float64[::1], reward: float64,
+                                                 terminated: bool)
+    observe(state: float64[::1]) -> float64[::1]
+
+``step`` is pure: it never writes to ``state`` and returns a new array. ``observe`` maps the
+internal state to what the agent sees, as float64 values; for the ``"gymnasium"`` variants these
+are already rounded to float32, so the value equals the environment's float32 observation
+exactly. Any numba code (the agents' compiled episode loop among them) can call both; the pair is
+exposed as :class:`CompiledTask` by every okbc environment's ``compiled_task`` attribute.
+
+Start states are drawn in Python, from the environment's ``np_random``, exactly as Gymnasium
+draws them, so that a seed gives the same episode on every path.
+"""
+
+from __future__ import annotations
+
+import numbers
+from typing import Any, ClassVar, NamedTuple
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.envs.classic_control.utils import maybe_parse_reset_bounds
+
+VARIANTS = ("gymnasium", "rlglue")
+
+
+class CompiledTask(NamedTuple):
+    """The numba functions of one task variant, plus its step cap (``None``: no cap)."""
+
+    step: Any
+    observe: Any
+    max_steps: int | None
+
+
+def check_variant(variant: object) -> str:
+    if variant not in VARIANTS:
+        raise ValueError(f"variant must be one of {VARIANTS}, got {variant!r}")
+    return variant  # type: ignore[return-value]
+
+
+def check_max_steps(max_steps: object) -> int | None:
+    if max_steps is None:
+        return None
+    if isinstance(max_steps, bool) or not isinstance(max_steps, numbers.Integral):
+        raise TypeError(f"max_steps must be a positive int or None, got {max_steps!r}")
+    if max_steps <= 0:
+        raise ValueError(f"max_steps must be a positive int or None, got {max_steps}")
+    return int(max_steps)
+
+
+def rlglue_only(variant: str, **options: object) -> None:
+    """Refuse options that exist only in the RL-Library task when the variant is Gymnasium's."""
+    given = [name for name, value in options.items() if value]
+    if variant != "rlglue" and given:
+        raise ValueError(
+            f"option {given[0]!r} exists only for variant='rlglue', got variant={variant!r}"
+        )
+
+
+def reset_bounds(options: dict | None, low: float, high: float) -> tuple[float, float]:
+    """Gymnasium's ``reset(options={"low": ..., "high": ...})``, refusing any other key."""
+    unknown = sorted(set(options or {}) - {"low", "high"})
+    if unknown:
+        raise ValueError(f"reset options may be 'low' and 'high', got {unknown[0]!r}")
+    return maybe_parse_reset_bounds(options, low, high)
+
+
+def no_reset_options(options: dict | None) -> None:
+    if options:
+        raise ValueError(
+            f"variant='rlglue' takes no reset options, got {sorted(options)!r}; "
+            "use the random_start argument instead"
+        )
+
+
+class OkbcEnv(gym.Env):
+    """A ``gymnasium.Env`` around a task's compiled ``step``/``observe`` pair.
+
+    Subclasses set ``action_space``, ``observation_space`` and ``compiled_task`` in ``__init__``
+    and implement ``_initial_state``; stepping, the step cap and action checks live here.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
+
+    compiled_task: CompiledTask
+    _obs_dtype: type
+
+    def __init__(self, variant: str, max_steps: int | None, render_mode: str | None) -> None:
+        self.variant = check_variant(variant)
+        self.max_steps = check_max_steps(max_steps)
+        if render_mode is not None:
+            raise ValueError(
+                f"render_mode must be None (okbc tasks do not render), got {render_mode!r}"
+            )
+        self.render_mode = None
+        self.state: np.ndarray | None = None
+        self._elapsed = 0
+        self._done = True
+
+    def _initial_state(self, options: dict | None) -> np.ndarray:
+        raise NotImplementedError
+
+    def _initial_observation(self) -> np.ndarray:
+        return self.compiled_task.observe(self.state)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self.state = np.asarray(self._initial_state(options), dtype=np.float64)
+        self._elapsed = 0
+        self._done = False
+        return self._initial_observation().astype(self._obs_dtype), {}
+
+    def step(self, action):
+        if self.state is None:
+            raise RuntimeError("call reset() before step()")
+        if self._done:
+            raise RuntimeError("the episode has ended (terminated or truncated): call reset()")
+        a = self._check_action(action)
+        self.state, reward, terminated = self.compiled_task.step(self.state, a)
+        self._elapsed += 1
+        truncated = (
+            not terminated and self.max_steps is not None and self._elapsed >= self.max_steps
+        )
+        self._done = bool(terminated or truncated)
+        obs = self.compiled_task.observe(self.state).astype(self._obs_dtype)
+        return obs, float(reward), bool(terminated), bool(truncated), {}
+
+    def _check_action(self, action) -> int:
+        n = int(self.action_space.n)
+        value = action.item() if isinstance(action, np.ndarray) and action.shape == () else action
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not 0 <= value < n:
+            raise ValueError(f"action must be an integer in {{0, ..., {n - 1}}}, got {action!r}")
+        return int(value)

@@ -1,0 +1,9 @@
+"""Bases: families of features phi(s, a) for linear Q-functions (contract in :mod:`okbc.bases.base`)."""
+
+from okbc.bases.base import Basis
+from okbc.bases.fourier import Fourier
+from okbc.bases.kernel_clustering import KernelClustering
+
+BASES: dict[str, type[Basis]] = {"kernel_clustering": KernelClustering, "fourier": Fourier}
+
+__all__ = ["BASES", "Basis", "Fourier", "KernelClustering"]

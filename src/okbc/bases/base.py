@@ -1,0 +1,157 @@
+"""The basis contract: what an agent needs from a family of features phi(s, a).
+
+A basis turns a (scaled) state into a feature matrix ``phi`` of shape ``(capacity, n_actions)``
+whose column ``a`` holds phi(s, a); the agent's linear Q-function is ``Q(s, a) = w[:n] @ phi[:n, a]``
+with ``n`` the number of features in use. Its whole state is a tuple of numpy arrays
+(``basis.state``), which four numba kernels read and write:
+
+    features(state, n, s, phi)             fill phi[:n] at the scaled state s
+    refresh(state, j, s, phi)              recompute row j of phi at s (after feature j changed)
+    observe(state, n, s, a, phi_s) -> (n_new, changed)
+                                           learn from the visited pair (s, a), given phi_s = its
+                                           features; returns the new feature count and the one
+                                           feature that changed or was created (-1: none)
+    grow(state, capacity) -> state         the same state in arrays of a larger capacity
+
+A fixed basis's ``observe`` returns ``(n, -1)``. A growing one never writes past ``capacity``:
+the agent calls :func:`reserve` first, which doubles the basis and the agent's weights, traces
+and step sizes together, the one place where capacity changes.
+
+States reach the kernels scaled to [0, 1] per dimension by the basis's state bounds (the
+observation space's, or ``state_bounds``), with :func:`scale_state`.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+from gymnasium import spaces
+from numba import njit
+
+
+class Basis:
+    """Base class of okbc's bases. Subclasses set the kernels and implement ``_allocate``."""
+
+    #: step size used when the agent is given ``alpha=None``
+    default_alpha: ClassVar[float]
+    kernels: ClassVar[tuple[Any, Any, Any, Any]]  # (features, refresh, observe, grow)
+
+    def __init__(self, state_bounds=None) -> None:
+        self.state_bounds = None if state_bounds is None else check_state_bounds(state_bounds)
+        self.state: tuple | None = None
+        self.n_features = 0
+
+    # -- set-up --------------------------------------------------------------------------------
+
+    def bind(self, observation_space: spaces.Space, n_actions: int) -> None:
+        """Fix the state bounds and action count, and allocate the basis's arrays."""
+        if self.state is not None:
+            raise RuntimeError(f"this {type(self).__name__} is already bound to an agent; make a new one")
+        self.lo, high = resolve_bounds(observation_space, self.state_bounds)
+        self.width = high - self.lo
+        self.n_dims = self.lo.shape[0]
+        self.n_actions = int(n_actions)
+        self._allocate()
+
+    def _allocate(self) -> None:
+        raise NotImplementedError
+
+    @property
+    def capacity(self) -> int:
+        """Features the arrays hold now, used or not."""
+        raise NotImplementedError
+
+    @property
+    def max_features(self) -> int:
+        """The most features this basis will ever have (the capacity bound of :func:`reserve`)."""
+        raise NotImplementedError
+
+    def step_scale(self) -> np.ndarray:
+        """Per-feature multipliers of the agent's step size, one per feature of the capacity."""
+        return np.ones(self.capacity)
+
+    # -- plain-data round trip (save/load) ---------------------------------------------------
+
+    def get_params(self) -> dict[str, Any]:
+        """The constructor's arguments, as JSON-ready values."""
+        raise NotImplementedError
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The learned arrays of ``state`` by name (what ``save`` stores)."""
+        raise NotImplementedError
+
+    def set_state(self, arrays: dict[str, np.ndarray], n_features: int) -> None:
+        """Restore what :meth:`arrays` returned, after :meth:`bind`."""
+        raise NotImplementedError
+
+    def __repr__(self) -> str:
+        args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
+        return f"{type(self).__name__}({args})"
+
+
+def check_state_bounds(state_bounds) -> np.ndarray:
+    try:
+        bounds = np.array(state_bounds, dtype=np.float64)
+    except (TypeError, ValueError):
+        bounds = None
+    if bounds is None or bounds.ndim != 2 or bounds.shape[1] != 2 or bounds.shape[0] == 0:
+        raise ValueError(
+            "state_bounds must be a sequence of (low, high) pairs, one per state dimension, "
+            f"got {state_bounds!r}"
+        )
+    if not np.isfinite(bounds).all() or not (bounds[:, 0] < bounds[:, 1]).all():
+        raise ValueError(f"state_bounds must be finite with low < high in every pair, got {bounds.tolist()}")
+    return bounds
+
+
+def resolve_bounds(observation_space: spaces.Space, state_bounds) -> tuple[np.ndarray, np.ndarray]:
+    """The (low, high) arrays that scale states: ``state_bounds`` if given, else the space's."""
+    if not isinstance(observation_space, spaces.Box) or len(observation_space.shape) != 1:
+        raise TypeError(
+            "okbc's bases need a 1-D Box observation space, "
+            f"got {observation_space!r}"
+        )
+    d = observation_space.shape[0]
+    if state_bounds is not None:
+        if state_bounds.shape[0] != d:
+            raise ValueError(
+                f"state_bounds has {state_bounds.shape[0]} pairs but observations have {d} dimensions"
+            )
+        return state_bounds[:, 0].copy(), state_bounds[:, 1].copy()
+    low = observation_space.low.astype(np.float64)
+    high = observation_space.high.astype(np.float64)
+    infinite = [i for i in range(d) if not (np.isfinite(low[i]) and np.isfinite(high[i]))]
+    if infinite:
+        raise ValueError(
+            f"the observation space is unbounded in dimension(s) {infinite}, so states cannot be "
+            "scaled: pass state_bounds=[(low, high), ...] with one pair per dimension"
+        )
+    return low, high
+
+
+@njit(cache=True)
+def scale_state(obs, lo, width):
+    """Observation -> state scaled to [0, 1] per dimension (values beyond the bounds are kept)."""
+    return (obs - lo) / width
+
+
+@njit(cache=True)
+def grow_rows(array, capacity, fill):
+    """``array`` with its first axis enlarged to ``capacity``, new rows set to ``fill``."""
+    shape = (capacity,) + array.shape[1:]
+    grown = np.full(shape, fill, dtype=array.dtype)
+    grown[: array.shape[0]] = array
+    return grown
+
+
+@njit(cache=True)
+def reserve(grow, basis_state, w, e, scale, phi_a, phi_b, capacity):
+    """Grow the basis and the agent's arrays together to ``capacity`` features (the contract)."""
+    basis_state = grow(basis_state, capacity)
+    w = grow_rows(w, capacity, 0.0)
+    e = grow_rows(e, capacity, 0.0)
+    scale = grow_rows(scale, capacity, 1.0)
+    phi_a = grow_rows(phi_a, capacity, 0.0)
+    phi_b = grow_rows(phi_b, capacity, 0.0)
+    return basis_state, w, e, scale, phi_a, phi_b

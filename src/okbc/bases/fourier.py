@@ -1,0 +1,115 @@
+"""The Fourier basis of Konidaris, Osentoski & Thomas (AAAI 2011): the paper's baseline.
+
+For states scaled to [0, 1]^d, the order-n basis has one feature per integer vector
+c in {0, ..., n}^d, (n + 1)^d in all (O(3): 16 in 2-D, 256 in 4-D):
+
+    phi_c(s) = cos(pi c . s)
+
+with one weight vector per action, Q(s, a) = w_a . phi(s). Feature ``a * B + i`` is feature i of
+action a's block (B = (n + 1)^d), so phi(s, a) is phi(s) in block a and zero elsewhere. Each
+feature learns with step size alpha / ||c|| (alpha for c = 0), as Konidaris et al. recommend
+(Sutton & Barto 2nd ed., Section 9.5.2).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from typing import Any
+
+import numpy as np
+from numba import njit
+
+from okbc.bases.base import Basis
+from okbc.validation import check_int
+
+
+@njit(cache=True)
+def cosine(c, s):
+    dot = 0.0
+    for d in range(s.shape[0]):
+        dot += c[d] * s[d]
+    return math.cos(math.pi * dot)
+
+
+@njit(cache=True)
+def features(state, n, s, phi):
+    coefficients = state[0]
+    block = coefficients.shape[0]
+    phi[:n] = 0.0
+    for i in range(block):
+        value = cosine(coefficients[i], s)
+        for a in range(phi.shape[1]):
+            phi[a * block + i, a] = value
+
+
+@njit(cache=True)
+def refresh(state, j, s, phi):
+    coefficients = state[0]
+    a, i = divmod(j, coefficients.shape[0])
+    phi[j] = 0.0
+    phi[j, a] = cosine(coefficients[i], s)
+
+
+@njit(cache=True)
+def observe(state, n, s, a, phi_s):
+    return n, -1  # a fixed basis learns nothing from visits
+
+
+@njit(cache=True)
+def grow(state, capacity):
+    return state  # never called: a Fourier basis is allocated at its final size
+
+
+def coefficient_matrix(order: int, n_dims: int) -> np.ndarray:
+    """Every integer vector in {0..order}^n_dims, one per row, in lexicographic order."""
+    return np.array(list(itertools.product(range(order + 1), repeat=n_dims)), dtype=np.float64)
+
+
+class Fourier(Basis):
+    """Full Fourier basis of order ``order`` over the scaled state, one block per action.
+
+    Parameters
+    ----------
+    order : int >= 0, default 3
+        (order + 1)^d features per action (the paper's baseline is O(3)).
+    state_bounds : sequence of (low, high) pairs or None
+        Bounds that scale states to [0, 1]; ``None`` takes the observation space's, which must
+        then be finite.
+    """
+
+    default_alpha = 0.01  # RL-Library's Fourier SARSA(lambda) agent
+    kernels = (features, refresh, observe, grow)
+
+    def __init__(self, order: int = 3, state_bounds=None) -> None:
+        super().__init__(state_bounds)
+        self.order = check_int("order", order, 0)
+
+    def _allocate(self) -> None:
+        self.coefficients = coefficient_matrix(self.order, self.n_dims)
+        self.state = (self.coefficients,)
+        self.n_features = self.coefficients.shape[0] * self.n_actions
+
+    @property
+    def capacity(self) -> int:
+        return self.n_features
+
+    @property
+    def max_features(self) -> int:
+        return self.n_features
+
+    def step_scale(self) -> np.ndarray:
+        norms = np.linalg.norm(self.coefficients, axis=1)
+        per_block = 1.0 / np.where(norms == 0.0, 1.0, norms)
+        return np.tile(per_block, self.n_actions)
+
+    def get_params(self) -> dict[str, Any]:
+        bounds = None if self.state_bounds is None else self.state_bounds.tolist()
+        return {"order": self.order, "state_bounds": bounds}
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {}  # rebuilt from the parameters
+
+    def set_state(self, arrays: dict[str, np.ndarray], n_features: int) -> None:
+        if n_features != self.n_features:
+            raise ValueError(f"a saved Fourier basis has {n_features} features, expected {self.n_features}")

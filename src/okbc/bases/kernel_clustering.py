@@ -1,0 +1,293 @@
+"""The paper's basis: online kernel-based clustering of state-action pairs (Eqs. 8-15).
+
+Tziortziotis & Blekas, SETN 2012, Section 3. Every cluster j has a prototype
+m_j = (mu_j, Sigma_j, p_j): a centroid in state space, a diagonal covariance, and a distribution
+over the M actions kept as counts n_j (p_jm = n_jm / nu_j, nu_j = sum_m n_jm). A state-action
+pair x = (s, a) is compared with a prototype through the product kernel
+
+    K(x, m_j) = K_s(s, mu_j, Sigma_j) * K_a(a, p_j)                                      (Eq. 9)
+    K_s = exp(-1/2 (s - mu_j)^T Sigma_j^-1 (s - mu_j))                                   (Eq. 10)
+    K_a = p_{j,a}                                                                         (Eq. 11)
+
+and each visited pair either creates a cluster (when the winner's kernel is below ``k_min``) or
+adapts the winner j* = argmax_j K(x, m_j) (Eq. 12):
+
+    mu_j*    += eta K (s - mu_j*)                                                         (Eq. 13)
+    Sigma_j* += eta K diag((s - mu_j*^new)(s - mu_j*^new)^T)                              (Eq. 14)
+    n_j*,a   += 1                                                                         (Eq. 15)
+
+The basis functions are the kernels themselves: phi_j(s, a) = K((s, a), m_j) (Algorithm 1,
+line 12). Clustering minimises J = sum_i min_j -K(x_i, m_j) (Eq. 8) one sample at a time.
+
+Where the paper is silent, okbc chooses, and each choice is a parameter (see
+:class:`KernelClustering`): the initial covariance, the pseudo-count total behind p = 0.8,
+Eq. 14's form, state scaling, the new weight, and the order of clustering and TD update.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple
+
+import numpy as np
+from numba import njit
+
+from okbc.bases.base import Basis, grow_rows
+from okbc.validation import check_choice, check_in_range, check_int
+
+COVARIANCE_RULES = ("paper", "average")
+NEW_WEIGHTS = ("random", "zero", "q")
+UPDATE_ORDERS = ("cluster_first", "td_first")
+# A numerical floor only: the running-average rule shrinks a variance by (1 - eta K) per visit
+# and must never reach 0, where Eq. 10 would divide by it.
+MIN_VARIANCE = 1e-12
+
+
+class Settings(NamedTuple):
+    """The constants the kernels need, in the units of the scaled state."""
+
+    k_min: float
+    eta: float
+    initial_variance: np.ndarray  # diagonal of Sigma_0
+    created_count: float  # n_{k,a} for the action that created cluster k
+    other_count: float  # n_{k,m} for every other action m
+    running_average: bool  # Eq. 14 as printed (False) or Sigma += eta K (diag(d d^T) - Sigma)
+    max_clusters: int
+
+
+@njit(cache=True)
+def state_kernel(s, mu, variance):
+    """K_s(s, mu_j, Sigma_j) for a diagonal Sigma_j (Eq. 10)."""
+    q = 0.0
+    for d in range(s.shape[0]):
+        diff = s[d] - mu[d]
+        q += diff * diff / variance[d]
+    return math.exp(-0.5 * q)
+
+
+@njit(cache=True)
+def refresh(state, j, s, phi):
+    """phi_j(s, a) = K((s, a), m_j) = K_s * p_{j,a} for every action a (Eqs. 9, 11)."""
+    _, mu, variance, counts, totals = state
+    k_s = state_kernel(s, mu[j], variance[j])
+    for a in range(phi.shape[1]):
+        phi[j, a] = k_s * (counts[j, a] / totals[j])
+
+
+@njit(cache=True)
+def features(state, n, s, phi):
+    for j in range(n):
+        refresh(state, j, s, phi)
+
+
+@njit(cache=True)
+def create_cluster(state, k, s, a):
+    """A new prototype at the visited pair: mu_k = s, Sigma_k = Sigma_0, p_{k,a} = p_0."""
+    settings, mu, variance, counts, totals = state
+    mu[k] = s
+    variance[k] = settings.initial_variance
+    counts[k] = settings.other_count
+    counts[k, a] = settings.created_count
+    totals[k] = counts[k].sum()
+
+
+@njit(cache=True)
+def adapt_winner(state, j, s, a, kernel_value):
+    """Eqs. 13-15 for the winning cluster j and the pair (s, a) with K(x, m_j) = kernel_value."""
+    settings, mu, variance, counts, totals = state
+    rate = settings.eta * kernel_value
+    for d in range(s.shape[0]):
+        mu[j, d] += rate * (s[d] - mu[j, d])  # Eq. 13
+        diff = s[d] - mu[j, d]  # with the new centroid
+        if settings.running_average:
+            variance[j, d] += rate * (diff * diff - variance[j, d])
+        else:
+            variance[j, d] += rate * diff * diff  # Eq. 14
+        variance[j, d] = max(variance[j, d], MIN_VARIANCE)
+    counts[j, a] += 1.0  # Eq. 15
+    totals[j] += 1.0
+
+
+@njit(cache=True)
+def observe(state, n, s, a, phi_s):
+    """One step of the online clustering for x = (s, a); phi_s[j, a] is K(x, m_j)."""
+    settings = state[0]
+    winner, best = -1, -1.0
+    for j in range(n):  # Eq. 12
+        if phi_s[j, a] > best:
+            winner, best = j, phi_s[j, a]
+    if (n == 0 or best < settings.k_min) and n < settings.max_clusters:
+        create_cluster(state, n, s, a)
+        return n + 1, n
+    adapt_winner(state, winner, s, a, best)
+    return n, winner
+
+
+@njit(cache=True)
+def grow(state, capacity):
+    settings, mu, variance, counts, totals = state
+    return (
+        settings,
+        grow_rows(mu, capacity, 0.0),
+        grow_rows(variance, capacity, 1.0),
+        grow_rows(counts, capacity, 1.0),
+        grow_rows(totals, capacity, 1.0),
+    )
+
+
+class KernelClustering(Basis):
+    """Online kernel-clustering basis (Tziortziotis & Blekas 2012).
+
+    Parameters
+    ----------
+    k_min : float in (0, 1], default 0.5
+        A visited pair whose best kernel value is below this creates a cluster (paper: 0.5).
+    eta : float in (0, 1), default 0.05
+        Clustering learning rate of Eqs. 13-14 (paper: about 0.05).
+    sigma0 : float or sequence of floats > 0, default 0.05
+        Standard deviation of a new cluster, per state dimension, as a fraction of that
+        dimension's range (states are scaled to [0, 1]); Sigma_0 = diag(sigma0^2). The paper
+        gives none.
+    initial_action_prob : float in (0, 1], default 0.8
+        p_{k,a} of the action that created cluster k (paper: 0.8); the rest is spread evenly.
+    prior_count : float > 0 or None, default None
+        The pseudo-count total nu_k of a new cluster, so that Eq. 15's counts start at
+        p * nu_k. ``None`` makes the creating visit count as one: nu_k = 1 / initial_action_prob.
+    covariance : {"paper", "average"}, default "paper"
+        ``"paper"``: Eq. 14 as printed, which only ever widens a cluster. ``"average"``: the
+        running-average form Sigma += eta K (diag(d d^T) - Sigma), which can also narrow it.
+    new_weight : {"random", "zero", "q"}, default "random"
+        The weight of a new cluster's basis function: ``"random"`` draws U(-s, s) with
+        s = ``new_weight_scale`` (the paper's "initialized randomly"), ``"zero"`` is 0, ``"q"``
+        is the current estimate Q(s, a) at the pair that created it.
+    new_weight_scale : float >= 0, default 0.01
+        Half-width of the ``"random"`` initial weight.
+    update_order : {"cluster_first", "td_first"}, default "cluster_first"
+        ``"cluster_first"`` follows Algorithm 1: cluster x_{t+1}, then the TD update with the
+        features recomputed after it. ``"td_first"``: the TD update with the features as they
+        were, then cluster x_{t+1}.
+    max_clusters : int >= 1 or None, default None
+        Cap on the number of clusters; at the cap, pairs adapt the winner instead.
+    state_bounds : sequence of (low, high) pairs or None
+        Bounds that scale states to [0, 1]; ``None`` takes the observation space's, which must
+        then be finite.
+    initial_capacity : int >= 1, default 64
+        Clusters allocated up front; capacity doubles as needed.
+    """
+
+    default_alpha = 0.05  # the paper's "about 0.05"
+
+    def __init__(
+        self,
+        k_min: float = 0.5,
+        eta: float = 0.05,
+        sigma0: float | list[float] = 0.05,
+        initial_action_prob: float = 0.8,
+        prior_count: float | None = None,
+        covariance: str = "paper",
+        new_weight: str = "random",
+        new_weight_scale: float = 0.01,
+        update_order: str = "cluster_first",
+        max_clusters: int | None = None,
+        state_bounds=None,
+        initial_capacity: int = 64,
+    ) -> None:
+        super().__init__(state_bounds)
+        self.k_min = check_in_range("k_min", k_min, 0.0, 1.0, low_open=True)
+        self.eta = check_in_range("eta", eta, 0.0, 1.0, low_open=True, high_open=True)
+        sigma = np.atleast_1d(np.asarray(sigma0, dtype=np.float64))
+        if sigma.ndim != 1 or not np.all(np.isfinite(sigma)) or not np.all(sigma > 0):
+            raise ValueError(f"sigma0 must be a positive number or a list of them, got {sigma0!r}")
+        self.sigma0 = sigma0
+        self.initial_action_prob = check_in_range(
+            "initial_action_prob", initial_action_prob, 0.0, 1.0, low_open=True
+        )
+        if prior_count is not None:
+            check_in_range("prior_count", prior_count, 0.0, math.inf, low_open=True)
+        self.prior_count = prior_count
+        self.covariance = check_choice("covariance", covariance, COVARIANCE_RULES)
+        self.new_weight = check_choice("new_weight", new_weight, NEW_WEIGHTS)
+        self.new_weight_scale = check_in_range("new_weight_scale", new_weight_scale, 0.0, math.inf)
+        self.update_order = check_choice("update_order", update_order, UPDATE_ORDERS)
+        self.max_clusters = None if max_clusters is None else check_int("max_clusters", max_clusters, 1)
+        self.initial_capacity = check_int("initial_capacity", initial_capacity, 1)
+
+    kernels = (features, refresh, observe, grow)
+
+    def _allocate(self) -> None:
+        sigma = np.broadcast_to(np.atleast_1d(np.asarray(self.sigma0, dtype=np.float64)), (self.n_dims,))
+        if np.size(self.sigma0) not in (1, self.n_dims):
+            raise ValueError(
+                f"sigma0 has {np.size(self.sigma0)} values but states have {self.n_dims} dimensions"
+            )
+        m, p = self.n_actions, self.initial_action_prob
+        total = 1.0 / p if self.prior_count is None else float(self.prior_count)
+        other = (1.0 - p) * total / (m - 1) if m > 1 else 0.0
+        created = p * total if m > 1 else total
+        settings = Settings(
+            k_min=self.k_min,
+            eta=self.eta,
+            initial_variance=np.ascontiguousarray(sigma**2),
+            created_count=created,
+            other_count=other,
+            running_average=self.covariance == "average",
+            max_clusters=self.max_clusters or np.iinfo(np.int64).max,
+        )
+        cap = min(self.initial_capacity, self.max_features)
+        d = self.n_dims
+        self.state = (settings, np.zeros((cap, d)), np.ones((cap, d)), np.ones((cap, m)), np.ones(cap))
+        self.n_features = 0
+
+    @property
+    def capacity(self) -> int:
+        return self.state[1].shape[0]
+
+    @property
+    def max_features(self) -> int:
+        return self.max_clusters or np.iinfo(np.int64).max
+
+    # -- what the clusters are, in the observation's units -----------------------------------
+
+    @property
+    def centroids(self) -> np.ndarray:
+        """mu_j of every cluster, in observation units, shape (n_clusters, n_dims)."""
+        return self.lo + self.state[1][: self.n_features] * self.width
+
+    @property
+    def variances(self) -> np.ndarray:
+        """Diagonal of Sigma_j of every cluster, in observation units squared."""
+        return self.state[2][: self.n_features] * self.width**2
+
+    @property
+    def action_probabilities(self) -> np.ndarray:
+        """p_j of every cluster, shape (n_clusters, n_actions)."""
+        counts, totals = self.state[3][: self.n_features], self.state[4][: self.n_features]
+        return counts / totals[:, None]
+
+    # -- plain data ----------------------------------------------------------------------------
+
+    def get_params(self) -> dict[str, Any]:
+        sigma0 = self.sigma0
+        return {
+            "k_min": self.k_min,
+            "eta": self.eta,
+            "sigma0": sigma0 if np.isscalar(sigma0) else list(np.asarray(sigma0, dtype=float)),
+            "initial_action_prob": self.initial_action_prob,
+            "prior_count": self.prior_count,
+            "covariance": self.covariance,
+            "new_weight": self.new_weight,
+            "new_weight_scale": self.new_weight_scale,
+            "update_order": self.update_order,
+            "max_clusters": self.max_clusters,
+            "state_bounds": None if self.state_bounds is None else self.state_bounds.tolist(),
+            "initial_capacity": self.initial_capacity,
+        }
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        _, mu, variance, counts, totals = self.state
+        return {"mu": mu, "variance": variance, "counts": counts, "totals": totals}
+
+    def set_state(self, arrays: dict[str, np.ndarray], n_features: int) -> None:
+        names = ("mu", "variance", "counts", "totals")
+        self.state = (self.state[0], *(np.ascontiguousarray(arrays[k], dtype=np.float64) for k in names))
+        self.n_features = int(n_features)

@@ -1,4 +1,4 @@
-"""Agents: SARSA(lambda) over okbc's bases, compiled for okbc's tasks, generic for any Gymnasium env."""
+"""Agents: SARSA(lambda) over okbc's bases, compiled for okbc's tasks, generic for the rest."""
 
 from okbc.agents.sarsa_lambda import DivergenceError, SarsaLambda
 

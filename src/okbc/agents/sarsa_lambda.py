@@ -29,7 +29,7 @@ from gymnasium.wrappers import OrderEnforcing, PassiveEnvChecker, TimeLimit
 from okbc import _rng
 from okbc.agents import _kernels as K
 from okbc.bases import BASES, Basis
-from okbc.bases.base import reserve, scale_state
+from okbc.bases.base import scale_state
 from okbc.envs import OkbcEnv
 from okbc.validation import check_choice, check_in_range, check_int
 
@@ -82,9 +82,13 @@ class SarsaLambda:
         path: str = "auto",
     ) -> None:
         if not isinstance(basis, Basis):
-            raise TypeError(f"basis must be an okbc basis (KernelClustering, Fourier), got {basis!r}")
-        self.alpha = basis.default_alpha if alpha is None else check_in_range(
-            "alpha", alpha, 0.0, np.inf, low_open=True
+            raise TypeError(
+                f"basis must be an okbc basis (KernelClustering, Fourier), got {basis!r}"
+            )
+        self.alpha = (
+            basis.default_alpha
+            if alpha is None
+            else check_in_range("alpha", alpha, 0.0, np.inf, low_open=True, high_open=True)
         )
         self.gamma = check_in_range("gamma", gamma, 0.0, 1.0)
         self.lam = check_in_range("lam", lam, 0.0, 1.0)
@@ -110,6 +114,7 @@ class SarsaLambda:
 
     def _allocate(self) -> None:
         b = self.basis
+        self._kernels = K.specialize(b.kernels)
         cap = b.capacity
         self.w = np.zeros(cap)
         self.e = np.zeros(cap)
@@ -129,9 +134,10 @@ class SarsaLambda:
         return self._compiled is not None
 
     @property
-    def settings(self) -> K.Settings:
+    def settings(self) -> np.ndarray:
+        """The constants the numba kernels read (:data:`okbc.agents._kernels.SETTINGS`)."""
         b = self.basis
-        return K.Settings(
+        return K.make_settings(
             alpha=self.alpha,
             gamma=self.gamma,
             lam=self.lam,
@@ -187,17 +193,15 @@ class SarsaLambda:
             self._env_seeded = True
         return np.asarray(obs, dtype=np.float64)
 
-    def _compiled_episode(self, obs: np.ndarray, settings: K.Settings):
-        task = self._compiled
-        b = self.basis
-        features, refresh, observe, grow = b.kernels
+    def _compiled_episode(self, obs: np.ndarray, settings: np.ndarray):
+        task, b = self._compiled, self.basis
         raw = self.env.unwrapped
         max_steps = -1 if task.max_steps is None else task.max_steps
+        run_episode = K.specialize(b.kernels, (task.step, task.observe)).run_episode
         steps, total, status, n, b.state, self.w, self.e, self.scale, phi_s, phi_next, state = (
-            K.run_episode(
-                task.step, task.observe, features, refresh, observe, grow, b.state,
-                b.n_features, b.max_features, self.w, self.e, self.scale, *self._phi, self._q,
-                b.lo, b.width, raw.state.copy(), obs, max_steps, settings, self._rng,
+            run_episode(
+                b.state, b.n_features, b.max_features, self.w, self.e, self.scale, *self._phi,
+                self._q, b.lo, b.width, raw.state.copy(), obs, max_steps, settings, self._rng,
             )
         )  # fmt: skip
         b.n_features = n
@@ -205,16 +209,13 @@ class SarsaLambda:
         raw.state = state
         return steps, total, steps if status == K.STATUS_DIVERGED else None
 
-    def _generic_episode(self, obs: np.ndarray, settings: K.Settings):
-        b = self.basis
-        features, refresh, observe, _ = b.kernels
-        env = self.env
+    def _generic_episode(self, obs: np.ndarray, settings: np.ndarray):
+        b, kernels, env = self.basis, self._kernels, self.env
         s = scale_state(obs, b.lo, b.width)
         self._make_room()
-        a, b.n_features = K.begin_episode(
-            features, refresh, observe, b.state, b.n_features, self.w, self.e, self._phi[0],
-            self._q, s, settings, self._rng,
-        )  # fmt: skip
+        a, b.n_features = kernels.begin_episode(
+            b.state, b.n_features, self.w, self.e, self._phi[0], self._q, s, settings, self._rng
+        )
         steps, total = 0, 0.0
         while True:
             obs, reward, terminated, truncated, _ = env.step(int(a))
@@ -223,10 +224,9 @@ class SarsaLambda:
             s_next = scale_state(np.asarray(obs, dtype=np.float64), b.lo, b.width)
             self._make_room()
             phi_s, phi_next = self._phi
-            a, b.n_features, delta = K.transition(
-                features, refresh, observe, b.state, b.n_features, self.w, self.e, self.scale,
-                phi_s, phi_next, self._q, s, a, float(reward), s_next, bool(terminated),
-                bool(truncated), settings, self._rng,
+            a, b.n_features, delta = kernels.transition(
+                b.state, b.n_features, self.w, self.e, self.scale, phi_s, phi_next, self._q, s, a,
+                float(reward), s_next, bool(terminated), bool(truncated), settings, self._rng,
             )  # fmt: skip
             if not np.isfinite(delta):
                 return steps, total, steps
@@ -236,14 +236,11 @@ class SarsaLambda:
             self._phi = (phi_next, phi_s)
 
     def _make_room(self) -> None:
-        """Double the basis and the agent's arrays together when the basis is full."""
         b = self.basis
-        cap = self.w.shape[0]
-        if K.needs_room(b.n_features, cap, b.max_features):
-            b.state, self.w, self.e, self.scale, *phi = reserve(
-                b.kernels[3], b.state, self.w, self.e, self.scale, *self._phi,
-                K.new_capacity(cap, b.max_features),
-            )  # fmt: skip
+        if K.is_full(b.n_features, self.w.shape[0], b.max_features):
+            b.state, self.w, self.e, self.scale, *phi = self._kernels.make_room(
+                b.state, b.max_features, self.w, self.e, self.scale, *self._phi
+            )
             self._phi = tuple(phi)
 
     def _snapshot(self):

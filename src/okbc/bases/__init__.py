@@ -1,4 +1,4 @@
-"""Bases: families of features phi(s, a) for linear Q-functions (contract in :mod:`okbc.bases.base`)."""
+"""Bases: features phi(s, a) for linear Q-functions (the contract: :mod:`okbc.bases.base`)."""
 
 from okbc.bases.base import Basis
 from okbc.bases.fourier import Fourier

@@ -1,9 +1,9 @@
 """The basis contract: what an agent needs from a family of features phi(s, a).
 
 A basis turns a (scaled) state into a feature matrix ``phi`` of shape ``(capacity, n_actions)``
-whose column ``a`` holds phi(s, a); the agent's linear Q-function is ``Q(s, a) = w[:n] @ phi[:n, a]``
-with ``n`` the number of features in use. Its whole state is a tuple of numpy arrays
-(``basis.state``), which four numba kernels read and write:
+whose column ``a`` holds phi(s, a); the agent's linear Q-function is
+``Q(s, a) = w[:n] @ phi[:n, a]`` with ``n`` the number of features in use. Its whole state is
+a tuple of numpy arrays (``basis.state``), which four numba kernels read and write:
 
     features(state, n, s, phi)             fill phi[:n] at the scaled state s
     refresh(state, j, s, phi)              recompute row j of phi at s (after feature j changed)
@@ -14,8 +14,9 @@ with ``n`` the number of features in use. Its whole state is a tuple of numpy ar
     grow(state, capacity) -> state         the same state in arrays of a larger capacity
 
 A fixed basis's ``observe`` returns ``(n, -1)``. A growing one never writes past ``capacity``:
-the agent calls :func:`reserve` first, which doubles the basis and the agent's weights, traces
-and step sizes together, the one place where capacity changes.
+before every visit the agent calls ``make_room`` (:mod:`okbc.agents._kernels`), which doubles
+the basis (through ``grow``) and the agent's weights, traces and step sizes together when the
+basis is full: the one place where capacity changes.
 
 States reach the kernels scaled to [0, 1] per dimension by the basis's state bounds (the
 observation space's, or ``state_bounds``), with :func:`scale_state`.
@@ -47,7 +48,9 @@ class Basis:
     def bind(self, observation_space: spaces.Space, n_actions: int) -> None:
         """Fix the state bounds and action count, and allocate the basis's arrays."""
         if self.state is not None:
-            raise RuntimeError(f"this {type(self).__name__} is already bound to an agent; make a new one")
+            raise RuntimeError(
+                f"this {type(self).__name__} is already bound to an agent; make a new one"
+            )
         self.lo, high = resolve_bounds(observation_space, self.state_bounds)
         self.width = high - self.lo
         self.n_dims = self.lo.shape[0]
@@ -64,7 +67,7 @@ class Basis:
 
     @property
     def max_features(self) -> int:
-        """The most features this basis will ever have (the capacity bound of :func:`reserve`)."""
+        """The most features this basis will ever have (where doubling stops)."""
         raise NotImplementedError
 
     def step_scale(self) -> np.ndarray:
@@ -101,22 +104,22 @@ def check_state_bounds(state_bounds) -> np.ndarray:
             f"got {state_bounds!r}"
         )
     if not np.isfinite(bounds).all() or not (bounds[:, 0] < bounds[:, 1]).all():
-        raise ValueError(f"state_bounds must be finite with low < high in every pair, got {bounds.tolist()}")
+        raise ValueError(
+            f"state_bounds must be finite with low < high in every pair, got {bounds.tolist()}"
+        )
     return bounds
 
 
 def resolve_bounds(observation_space: spaces.Space, state_bounds) -> tuple[np.ndarray, np.ndarray]:
     """The (low, high) arrays that scale states: ``state_bounds`` if given, else the space's."""
     if not isinstance(observation_space, spaces.Box) or len(observation_space.shape) != 1:
-        raise TypeError(
-            "okbc's bases need a 1-D Box observation space, "
-            f"got {observation_space!r}"
-        )
+        raise TypeError(f"okbc's bases need a 1-D Box observation space, got {observation_space!r}")
     d = observation_space.shape[0]
     if state_bounds is not None:
         if state_bounds.shape[0] != d:
             raise ValueError(
-                f"state_bounds has {state_bounds.shape[0]} pairs but observations have {d} dimensions"
+                f"state_bounds has {state_bounds.shape[0]} pairs "
+                f"but observations have {d} dimensions"
             )
         return state_bounds[:, 0].copy(), state_bounds[:, 1].copy()
     low = observation_space.low.astype(np.float64)
@@ -139,19 +142,7 @@ def scale_state(obs, lo, width):
 @njit(cache=True)
 def grow_rows(array, capacity, fill):
     """``array`` with its first axis enlarged to ``capacity``, new rows set to ``fill``."""
-    shape = (capacity,) + array.shape[1:]
+    shape = (capacity, *array.shape[1:])
     grown = np.full(shape, fill, dtype=array.dtype)
     grown[: array.shape[0]] = array
     return grown
-
-
-@njit(cache=True)
-def reserve(grow, basis_state, w, e, scale, phi_a, phi_b, capacity):
-    """Grow the basis and the agent's arrays together to ``capacity`` features (the contract)."""
-    basis_state = grow(basis_state, capacity)
-    w = grow_rows(w, capacity, 0.0)
-    e = grow_rows(e, capacity, 0.0)
-    scale = grow_rows(scale, capacity, 1.0)
-    phi_a = grow_rows(phi_a, capacity, 0.0)
-    phi_b = grow_rows(phi_b, capacity, 0.0)
-    return basis_state, w, e, scale, phi_a, phi_b

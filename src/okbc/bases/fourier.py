@@ -25,10 +25,11 @@ from okbc.validation import check_int
 
 
 @njit(cache=True)
-def cosine(c, s):
+def cosine(coefficients, i, s):
+    """cos(pi c_i . s), indexing the matrix rather than taking a row view (no refcounting)."""
     dot = 0.0
     for d in range(s.shape[0]):
-        dot += c[d] * s[d]
+        dot += coefficients[i, d] * s[d]
     return math.cos(math.pi * dot)
 
 
@@ -38,7 +39,7 @@ def features(state, n, s, phi):
     block = coefficients.shape[0]
     phi[:n] = 0.0
     for i in range(block):
-        value = cosine(coefficients[i], s)
+        value = cosine(coefficients, i, s)
         for a in range(phi.shape[1]):
             phi[a * block + i, a] = value
 
@@ -48,7 +49,7 @@ def refresh(state, j, s, phi):
     coefficients = state[0]
     a, i = divmod(j, coefficients.shape[0])
     phi[j] = 0.0
-    phi[j, a] = cosine(coefficients[i], s)
+    phi[j, a] = cosine(coefficients, i, s)
 
 
 @njit(cache=True)
@@ -112,4 +113,6 @@ class Fourier(Basis):
 
     def set_state(self, arrays: dict[str, np.ndarray], n_features: int) -> None:
         if n_features != self.n_features:
-            raise ValueError(f"a saved Fourier basis has {n_features} features, expected {self.n_features}")
+            raise ValueError(
+                f"a saved Fourier basis has {n_features} features, expected {self.n_features}"
+            )

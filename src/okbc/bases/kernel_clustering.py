@@ -27,7 +27,7 @@ Eq. 14's form, state scaling, the new weight, and the order of clustering and TD
 from __future__ import annotations
 
 import math
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -43,66 +43,80 @@ UPDATE_ORDERS = ("cluster_first", "td_first")
 MIN_VARIANCE = 1e-12
 
 
-class Settings(NamedTuple):
-    """The constants the kernels need, in the units of the scaled state."""
-
-    k_min: float
-    eta: float
-    initial_variance: np.ndarray  # diagonal of Sigma_0
-    created_count: float  # n_{k,a} for the action that created cluster k
-    other_count: float  # n_{k,m} for every other action m
-    running_average: bool  # Eq. 14 as printed (False) or Sigma += eta K (diag(d d^T) - Sigma)
-    max_clusters: int
+# The kernels' constants, a one-element structured array (fast to pass from Python to numba).
+# The state tuple is (constants, initial_variance, mu, variance, counts, totals).
+CONSTANTS = np.dtype(
+    [
+        ("k_min", np.float64),
+        ("eta", np.float64),
+        ("created_count", np.float64),  # n_{k,a} for the action that created cluster k
+        ("other_count", np.float64),  # n_{k,m} for every other action m
+        ("running_average", np.bool_),  # Eq. 14 as printed, or Sigma += eta K (diag(dd^T) - Sigma)
+        ("max_clusters", np.int64),
+    ]
+)
 
 
 @njit(cache=True)
-def state_kernel(s, mu, variance):
-    """K_s(s, mu_j, Sigma_j) for a diagonal Sigma_j (Eq. 10)."""
+def state_kernel(s, mu, variance, j):
+    """K_s(s, mu_j, Sigma_j) for a diagonal Sigma_j (Eq. 10); whole arrays and j, not row views
+    (a view costs reference counting)."""
     q = 0.0
     for d in range(s.shape[0]):
-        diff = s[d] - mu[d]
-        q += diff * diff / variance[d]
+        diff = s[d] - mu[j, d]
+        q += diff * diff / variance[j, d]
     return math.exp(-0.5 * q)
 
 
 @njit(cache=True)
-def refresh(state, j, s, phi):
-    """phi_j(s, a) = K((s, a), m_j) = K_s * p_{j,a} for every action a (Eqs. 9, 11)."""
-    _, mu, variance, counts, totals = state
-    k_s = state_kernel(s, mu[j], variance[j])
-    for a in range(phi.shape[1]):
-        phi[j, a] = k_s * (counts[j, a] / totals[j])
+def basis_functions(state, first, last, s, phi):
+    """phi_j(s, a) = K((s, a), m_j) = K_s * p_{j,a} for clusters first..last-1 (Eqs. 9, 11).
+
+    One loop here rather than a helper per cluster: a call that takes arrays costs reference
+    counting, several times the kernel itself.
+    """
+    _, _, mu, variance, counts, totals = state
+    for j in range(first, last):
+        k_s = state_kernel(s, mu, variance, j)
+        for a in range(phi.shape[1]):
+            phi[j, a] = k_s * (counts[j, a] / totals[j])
 
 
 @njit(cache=True)
 def features(state, n, s, phi):
-    for j in range(n):
-        refresh(state, j, s, phi)
+    basis_functions(state, 0, n, s, phi)
+
+
+@njit(cache=True)
+def refresh(state, j, s, phi):
+    basis_functions(state, j, j + 1, s, phi)
 
 
 @njit(cache=True)
 def create_cluster(state, k, s, a):
     """A new prototype at the visited pair: mu_k = s, Sigma_k = Sigma_0, p_{k,a} = p_0."""
-    settings, mu, variance, counts, totals = state
+    constants, initial_variance, mu, variance, counts, totals = state
+    c = constants[0]
     mu[k] = s
-    variance[k] = settings.initial_variance
-    counts[k] = settings.other_count
-    counts[k, a] = settings.created_count
+    variance[k] = initial_variance
+    counts[k] = c.other_count
+    counts[k, a] = c.created_count
     totals[k] = counts[k].sum()
 
 
 @njit(cache=True)
 def adapt_winner(state, j, s, a, kernel_value):
     """Eqs. 13-15 for the winning cluster j and the pair (s, a) with K(x, m_j) = kernel_value."""
-    settings, mu, variance, counts, totals = state
-    rate = settings.eta * kernel_value
+    constants, _, mu, variance, counts, totals = state
+    c = constants[0]
+    rate = c.eta * kernel_value
     for d in range(s.shape[0]):
         mu[j, d] += rate * (s[d] - mu[j, d])  # Eq. 13
         diff = s[d] - mu[j, d]  # with the new centroid
-        if settings.running_average:
+        if c.running_average:
             variance[j, d] += rate * (diff * diff - variance[j, d])
         else:
-            variance[j, d] += rate * diff * diff  # Eq. 14
+            variance[j, d] += rate * (diff * diff)  # Eq. 14
         variance[j, d] = max(variance[j, d], MIN_VARIANCE)
     counts[j, a] += 1.0  # Eq. 15
     totals[j] += 1.0
@@ -111,12 +125,12 @@ def adapt_winner(state, j, s, a, kernel_value):
 @njit(cache=True)
 def observe(state, n, s, a, phi_s):
     """One step of the online clustering for x = (s, a); phi_s[j, a] is K(x, m_j)."""
-    settings = state[0]
+    c = state[0][0]
     winner, best = -1, -1.0
     for j in range(n):  # Eq. 12
         if phi_s[j, a] > best:
             winner, best = j, phi_s[j, a]
-    if (n == 0 or best < settings.k_min) and n < settings.max_clusters:
+    if (n == 0 or best < c.k_min) and n < c.max_clusters:
         create_cluster(state, n, s, a)
         return n + 1, n
     adapt_winner(state, winner, s, a, best)
@@ -125,9 +139,10 @@ def observe(state, n, s, a, phi_s):
 
 @njit(cache=True)
 def grow(state, capacity):
-    settings, mu, variance, counts, totals = state
+    constants, initial_variance, mu, variance, counts, totals = state
     return (
-        settings,
+        constants,
+        initial_variance,
         grow_rows(mu, capacity, 0.0),
         grow_rows(variance, capacity, 1.0),
         grow_rows(counts, capacity, 1.0),
@@ -144,10 +159,12 @@ class KernelClustering(Basis):
         A visited pair whose best kernel value is below this creates a cluster (paper: 0.5).
     eta : float in (0, 1), default 0.05
         Clustering learning rate of Eqs. 13-14 (paper: about 0.05).
-    sigma0 : float or sequence of floats > 0, default 0.05
+    sigma0 : float or sequence of floats > 0, default 0.03
         Standard deviation of a new cluster, per state dimension, as a fraction of that
         dimension's range (states are scaled to [0, 1]); Sigma_0 = diag(sigma0^2). The paper
-        gives none.
+        gives none. 0.03 was the most robust value on Mountain Car and Acrobot (RL-Glue
+        variants, 10 tuning seeds, 40 episodes): with Eq. 14 as printed, 0.04 and wider let
+        clusters grow over the whole space on some seeds, which then never learn.
     initial_action_prob : float in (0, 1], default 0.8
         p_{k,a} of the action that created cluster k (paper: 0.8); the rest is spread evenly.
     prior_count : float > 0 or None, default None
@@ -181,7 +198,7 @@ class KernelClustering(Basis):
         self,
         k_min: float = 0.5,
         eta: float = 0.05,
-        sigma0: float | list[float] = 0.05,
+        sigma0: float | list[float] = 0.03,
         initial_action_prob: float = 0.8,
         prior_count: float | None = None,
         covariance: str = "paper",
@@ -209,38 +226,39 @@ class KernelClustering(Basis):
         self.new_weight = check_choice("new_weight", new_weight, NEW_WEIGHTS)
         self.new_weight_scale = check_in_range("new_weight_scale", new_weight_scale, 0.0, math.inf)
         self.update_order = check_choice("update_order", update_order, UPDATE_ORDERS)
-        self.max_clusters = None if max_clusters is None else check_int("max_clusters", max_clusters, 1)
+        self.max_clusters = (
+            None if max_clusters is None else check_int("max_clusters", max_clusters, 1)
+        )
         self.initial_capacity = check_int("initial_capacity", initial_capacity, 1)
 
     kernels = (features, refresh, observe, grow)
 
     def _allocate(self) -> None:
-        sigma = np.broadcast_to(np.atleast_1d(np.asarray(self.sigma0, dtype=np.float64)), (self.n_dims,))
         if np.size(self.sigma0) not in (1, self.n_dims):
             raise ValueError(
                 f"sigma0 has {np.size(self.sigma0)} values but states have {self.n_dims} dimensions"
             )
+        sigma = np.broadcast_to(np.asarray(self.sigma0, dtype=np.float64), (self.n_dims,))
         m, p = self.n_actions, self.initial_action_prob
         total = 1.0 / p if self.prior_count is None else float(self.prior_count)
         other = (1.0 - p) * total / (m - 1) if m > 1 else 0.0
         created = p * total if m > 1 else total
-        settings = Settings(
-            k_min=self.k_min,
-            eta=self.eta,
-            initial_variance=np.ascontiguousarray(sigma**2),
-            created_count=created,
-            other_count=other,
-            running_average=self.covariance == "average",
-            max_clusters=self.max_clusters or np.iinfo(np.int64).max,
-        )
+        constants = np.zeros(1, dtype=CONSTANTS)
+        constants["k_min"] = self.k_min
+        constants["eta"] = self.eta
+        constants["created_count"] = created
+        constants["other_count"] = other
+        constants["running_average"] = self.covariance == "average"
+        constants["max_clusters"] = self.max_features
         cap = min(self.initial_capacity, self.max_features)
         d = self.n_dims
-        self.state = (settings, np.zeros((cap, d)), np.ones((cap, d)), np.ones((cap, m)), np.ones(cap))
+        self.state = (constants, np.ascontiguousarray(sigma**2), np.zeros((cap, d)),
+                      np.ones((cap, d)), np.ones((cap, m)), np.ones(cap))  # fmt: skip
         self.n_features = 0
 
     @property
     def capacity(self) -> int:
-        return self.state[1].shape[0]
+        return self.state[2].shape[0]
 
     @property
     def max_features(self) -> int:
@@ -251,17 +269,17 @@ class KernelClustering(Basis):
     @property
     def centroids(self) -> np.ndarray:
         """mu_j of every cluster, in observation units, shape (n_clusters, n_dims)."""
-        return self.lo + self.state[1][: self.n_features] * self.width
+        return self.lo + self.state[2][: self.n_features] * self.width
 
     @property
     def variances(self) -> np.ndarray:
         """Diagonal of Sigma_j of every cluster, in observation units squared."""
-        return self.state[2][: self.n_features] * self.width**2
+        return self.state[3][: self.n_features] * self.width**2
 
     @property
     def action_probabilities(self) -> np.ndarray:
         """p_j of every cluster, shape (n_clusters, n_actions)."""
-        counts, totals = self.state[3][: self.n_features], self.state[4][: self.n_features]
+        counts, totals = self.state[4][: self.n_features], self.state[5][: self.n_features]
         return counts / totals[:, None]
 
     # -- plain data ----------------------------------------------------------------------------
@@ -284,10 +302,11 @@ class KernelClustering(Basis):
         }
 
     def arrays(self) -> dict[str, np.ndarray]:
-        _, mu, variance, counts, totals = self.state
+        _, _, mu, variance, counts, totals = self.state
         return {"mu": mu, "variance": variance, "counts": counts, "totals": totals}
 
     def set_state(self, arrays: dict[str, np.ndarray], n_features: int) -> None:
         names = ("mu", "variance", "counts", "totals")
-        self.state = (self.state[0], *(np.ascontiguousarray(arrays[k], dtype=np.float64) for k in names))
+        learned = tuple(np.ascontiguousarray(arrays[k], dtype=np.float64) for k in names)
+        self.state = (*self.state[:2], *learned)
         self.n_features = int(n_features)

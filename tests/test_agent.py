@@ -1,0 +1,281 @@
+"""SARSA(lambda): the update by hand, the two paths' identical numbers, learning, files, errors."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium import spaces
+from gymnasium.envs.classic_control import MountainCarEnv
+
+import okbc  # noqa: F401
+from okbc.agents import DivergenceError, SarsaLambda
+from okbc.agents import _kernels as K
+from okbc.bases import Fourier, KernelClustering
+
+CARTPOLE_BOUNDS = [(-2.4, 2.4), (-6.0, 6.0), (-0.21, 0.21), (-6.0, 6.0)]
+
+
+def settings(**overrides):
+    base = dict(alpha=0.1, gamma=0.9, lam=0.5, epsilon=0.0, replacing=False, new_weight=0,
+                new_weight_scale=0.0, cluster_first=True)  # fmt: skip
+    return K.make_settings(**{**base, **overrides})
+
+
+def test_one_sarsa_lambda_update_by_hand():
+    phi_s = np.array([[1.0, 0.0], [0.5, 0.2], [0.0, 0.3]])
+    w = np.array([0.2, -0.4, 1.0])
+    e = np.array([0.1, 0.0, -0.2])
+    scale = np.array([1.0, 0.5, 1.0])
+    target = 1.0 + 0.9 * 2.0  # r + gamma Q(s', a')
+    delta = K.td_update(phi_s, 0, 3, w, e, scale, target, settings())
+    q_sa = 1.0 * 0.2 + 0.5 * -0.4
+    assert delta == pytest.approx(target - q_sa)  # Eq. 6
+    e_expected = 0.9 * 0.5 * np.array([0.1, 0.0, -0.2]) + phi_s[:, 0]
+    np.testing.assert_allclose(e, e_expected)
+    w_expected = np.array([0.2, -0.4, 1.0]) + 0.1 * delta * scale * e_expected  # Eq. 7
+    np.testing.assert_allclose(w, w_expected)
+
+
+def test_replacing_traces_keep_the_larger_magnitude():
+    phi_s = np.array([[1.0], [0.1]])
+    e = np.array([0.5, 2.0])
+    K.td_update(
+        phi_s, 0, 2, np.zeros(2), e, np.ones(2), 0.0, settings(replacing=True, gamma=1, lam=1)
+    )
+    np.testing.assert_array_equal(e, [1.0, 2.0])
+
+
+def fourier_transition(terminated, truncated):
+    """One transition of a 1-d order-1 Fourier agent from hand-made features."""
+    basis = Fourier(order=1)
+    basis.bind(spaces.Box(np.zeros(1), np.ones(1), dtype=np.float64), 2)
+    w = np.array([0.5, 1.0, -1.0, 2.0])
+    e = np.zeros(4)
+    phi_s = np.zeros((4, 2))
+    s, s_next = np.array([0.0]), np.array([1.0])
+    basis.kernels[0](basis.state, 4, s, phi_s)
+    out = K.specialize(basis.kernels).transition(basis.state, 4, w, e, basis.step_scale(), phi_s,
+                       np.zeros((4, 2)), np.zeros(2), s, 0, -1.0, s_next, terminated, truncated,
+                       settings(gamma=1.0, lam=0.9, alpha=0.1), np.zeros(1, np.uint64))  # fmt: skip
+    return out, e
+
+
+def test_termination_does_not_bootstrap():
+    (a_next, _, delta), _ = fourier_transition(terminated=True, truncated=False)
+    q_sa = 0.5 * 1.0 + 1.0 * 1.0  # phi(0) = (cos 0, cos 0)
+    assert a_next == -1
+    assert delta == pytest.approx(-1.0 - q_sa)
+
+
+def test_truncation_bootstraps_then_clears_the_traces():
+    (a_next, _, delta), e = fourier_transition(terminated=False, truncated=True)
+    q_next = {0: 0.5 - 1.0, 1: -1.0 - 2.0}  # phi(1) = (cos 0, cos pi) = (1, -1)
+    assert a_next == 0  # greedy: Q(s', 0) = -0.5 > Q(s', 1) = -3
+    assert delta == pytest.approx(-1.0 + q_next[0] - 1.5)
+    np.testing.assert_array_equal(e, 0.0)
+
+
+def make_basis(kind, bounds=None):
+    if kind == "kernel_clustering":
+        return KernelClustering(state_bounds=bounds)
+    return Fourier(state_bounds=bounds)
+
+
+PATH_CASES = [
+    ("okbc/MountainCar-RLGlue-v0", None),
+    ("okbc/Acrobot-RLGlue-v0", None),
+    ("okbc/CartPole-RLGlue-v0", CARTPOLE_BOUNDS),
+    ("okbc/MountainCar-v0", None),
+    ("okbc/Acrobot-v1", None),
+    ("okbc/CartPole-v1", CARTPOLE_BOUNDS),
+]
+
+
+@pytest.mark.parametrize("kind", ["kernel_clustering", "fourier"])
+@pytest.mark.parametrize(("env_id", "bounds"), PATH_CASES)
+def test_compiled_and_generic_paths_give_identical_numbers(env_id, bounds, kind):
+    runs = {}
+    for path in ("compiled", "generic"):
+        env = gym.make(env_id, max_steps=400) if "RLGlue" in env_id else gym.make(env_id)
+        alpha = 0.001 if kind == "fourier" else None  # 6-d Acrobot: 4096 features per action
+        agent = SarsaLambda(env, make_basis(kind, bounds), alpha=alpha, seed=3, path=path,
+                            epsilon=0.05)  # fmt: skip
+        assert agent.uses_compiled_path == (path == "compiled")
+        runs[path] = agent.learn(episodes=6), agent
+    (compiled, a), (generic, b) = runs["compiled"], runs["generic"]
+    np.testing.assert_array_equal(compiled["steps"], generic["steps"])
+    np.testing.assert_array_equal(compiled["return"], generic["return"])
+    np.testing.assert_array_equal(compiled["basis_size"], generic["basis_size"])
+    np.testing.assert_array_equal(a.w, b.w)
+    for name, array in a.basis.arrays().items():
+        np.testing.assert_array_equal(array, b.basis.arrays()[name], err_msg=name)
+
+
+def test_compiled_okbc_task_equals_generic_path_on_gymnasiums_own_env():
+    ours = SarsaLambda(gym.make("okbc/MountainCar-v0"), KernelClustering(), seed=5)
+    theirs = SarsaLambda(gym.make("MountainCar-v0"), KernelClustering(), seed=5)
+    assert ours.uses_compiled_path and not theirs.uses_compiled_path
+    np.testing.assert_array_equal(
+        ours.learn(episodes=4)["steps"], theirs.learn(episodes=4)["steps"]
+    )
+    np.testing.assert_array_equal(ours.w, theirs.w)
+
+
+def test_growth_into_doubling_capacity_changes_no_number():
+    env_id = "okbc/Acrobot-RLGlue-v0"
+    small = SarsaLambda(gym.make(env_id), KernelClustering(initial_capacity=1), seed=2)
+    large = SarsaLambda(gym.make(env_id), KernelClustering(initial_capacity=4096), seed=2)
+    np.testing.assert_array_equal(
+        small.learn(episodes=3)["steps"], large.learn(episodes=3)["steps"]
+    )
+    n = small.basis.n_features
+    assert n > 64
+    assert small.w.shape[0] == small.basis.capacity == 2 ** int(np.ceil(np.log2(n)))
+    np.testing.assert_array_equal(small.w[:n], large.w[:n])
+
+
+def test_same_seed_same_numbers_other_seed_other_numbers():
+    def run(seed):
+        agent = SarsaLambda(gym.make("okbc/MountainCar-v0"), KernelClustering(), seed=seed)
+        return agent.learn(episodes=3)["return"], agent.w[: agent.basis.n_features]
+
+    for a, b in zip(run(1), run(1), strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(run(1)[1][:20], run(2)[1][:20])
+
+
+def mean_steps(env, basis, episodes, seeds, **agent_kwargs):
+    curves = [SarsaLambda(env(), basis(), seed=s, **agent_kwargs).learn(episodes=episodes)["steps"]
+              for s in seeds]  # fmt: skip
+    return np.mean(curves, axis=0)
+
+
+def test_both_bases_learn_mountain_car():
+    env = lambda: gym.make("okbc/MountainCar-RLGlue-v0", max_steps=5000)  # noqa: E731
+    for basis in (KernelClustering, Fourier):
+        curve = mean_steps(env, basis, 30, range(3))
+        assert curve[-5:].mean() < 250, basis
+        assert curve[-5:].mean() < 0.5 * curve[:5].mean(), basis
+
+
+def test_both_bases_learn_acrobot():
+    env = lambda: gym.make("okbc/Acrobot-RLGlue-v0", max_steps=5000)  # noqa: E731
+    clustering = mean_steps(env, KernelClustering, 20, range(3))
+    assert clustering[-5:].mean() < 300
+    assert clustering[-5:].mean() < 0.5 * clustering[:5].mean()
+    fourier = mean_steps(env, Fourier, 20, range(3), alpha=0.002)
+    assert fourier[-5:].mean() < 0.5 * fourier[:5].mean()
+
+
+def test_generic_path_learns_gymnasiums_mountain_car_without_time_limit():
+    curve = mean_steps(MountainCarEnv, KernelClustering, 25, range(2))
+    assert curve[-5:].mean() < 300
+    assert curve[-5:].mean() < 0.5 * curve[:5].mean()
+
+
+# ---- predict, save, load ----
+
+
+def test_predict_is_greedy_in_q():
+    agent = SarsaLambda(gym.make("okbc/MountainCar-v0"), KernelClustering(), seed=0)
+    agent.learn(episodes=2)
+    obs = np.array([-0.5, 0.01])
+    action, state = agent.predict(obs)
+    assert state is None
+    assert action == int(np.argmax(agent.q_values(obs)))
+
+
+@pytest.mark.parametrize("kind", ["kernel_clustering", "fourier"])
+def test_save_load_round_trip_continues_identically(tmp_path, kind):
+    env_a, env_b = gym.make("okbc/Acrobot-RLGlue-v0"), gym.make("okbc/Acrobot-RLGlue-v0")
+    straight = SarsaLambda(env_a, make_basis(kind), seed=4, epsilon=0.05)
+    straight.learn(episodes=4)
+    saved = SarsaLambda(env_b, make_basis(kind), seed=4, epsilon=0.05)
+    saved.learn(episodes=2)
+    path = saved.save(tmp_path / "agent")
+    assert path.suffix == ".npz"
+    with np.load(path, allow_pickle=False) as data:  # plain data only
+        assert "meta" in data.files
+    loaded = SarsaLambda.load(path, env=env_b)
+    obs = np.array([0.1, -0.2, 0.3, 0.4])
+    np.testing.assert_array_equal(loaded.q_values(obs), saved.q_values(obs))
+    loaded.learn(episodes=2)
+    np.testing.assert_array_equal(loaded.w, straight.w)
+    assert loaded.episodes_done == 4
+    predict_only = SarsaLambda.load(path)
+    assert predict_only.predict(obs)[0] == saved.predict(obs)[0]
+    with pytest.raises(RuntimeError, match="no environment"):
+        predict_only.learn(episodes=1)
+
+
+def test_corrupt_truncated_and_foreign_files_are_refused(tmp_path):
+    agent = SarsaLambda(gym.make("okbc/MountainCar-v0"), Fourier(), seed=0)
+    good = agent.save(tmp_path / "good.npz").read_bytes()
+    (tmp_path / "truncated.npz").write_bytes(good[: len(good) // 2])
+    (tmp_path / "garbage.npz").write_bytes(b"not a zip file at all")
+    np.savez(tmp_path / "foreign.npz", weights=np.ones(3))
+    for name in ("truncated", "garbage", "foreign"):
+        with pytest.raises(
+            ValueError, match=r"not a readable okbc agent file|not an okbc agent file"
+        ):
+            SarsaLambda.load(tmp_path / f"{name}.npz")
+    with pytest.raises(ValueError, match="saved for 2-d observations and 3 actions"):
+        SarsaLambda.load(tmp_path / "good.npz", env=gym.make("okbc/CartPole-v1"))
+
+
+# ---- divergence and bad input ----
+
+
+def test_divergence_stops_with_a_clear_error_and_restores_the_agent():
+    agent = SarsaLambda(gym.make("okbc/Acrobot-RLGlue-v0"), Fourier(), alpha=50.0, seed=0)
+    with pytest.raises(DivergenceError, match=r"non-finite at step \d+ of episode 0 .*alpha=50.0"):
+        agent.learn(episodes=5)
+    assert np.isfinite(agent.w).all() and not agent.w.any()
+    assert agent.episodes_done == 0
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "error", "message"),
+    [
+        ({"alpha": 0.0}, ValueError, r"alpha must be in \(0, inf\), got 0.0"),
+        ({"alpha": -1}, ValueError, "alpha must be in"),
+        ({"lam": 1.5}, ValueError, r"lam must be in \[0, 1\], got 1.5"),
+        ({"gamma": -0.1}, ValueError, r"gamma must be in \[0, 1\]"),
+        ({"epsilon": 2}, ValueError, r"epsilon must be in \[0, 1\]"),
+        ({"traces": "dutch"}, ValueError, r"traces must be one of \('accumulating', 'replacing'\)"),
+        ({"path": "fast"}, ValueError, r"path must be one of \('auto', 'compiled', 'generic'\)"),
+        ({"seed": -1}, ValueError, "seed must be an int >= 0"),
+    ],
+)
+def test_bad_agent_settings_are_refused(kwargs, error, message):
+    with pytest.raises(error, match=message):
+        SarsaLambda(gym.make("okbc/MountainCar-v0"), Fourier(), **kwargs)
+
+
+def test_unsupported_spaces_are_refused():
+    with pytest.raises(TypeError, match="1-D Box observation spaces and Discrete action spaces"):
+        SarsaLambda(gym.make("FrozenLake-v1"), Fourier())
+    with pytest.raises(TypeError, match="action space is Box"):
+        SarsaLambda(gym.make("MountainCarContinuous-v0"), Fourier())
+
+
+def test_infinite_bounds_need_state_bounds():
+    with pytest.raises(ValueError, match=r"unbounded in dimension.*pass state_bounds"):
+        SarsaLambda(gym.make("okbc/CartPole-v1"), KernelClustering())
+
+
+def test_compiled_path_refused_where_impossible():
+    with pytest.raises(ValueError, match="MountainCarEnv is not one of okbc's tasks"):
+        SarsaLambda(gym.make("MountainCar-v0"), Fourier(), path="compiled")
+    wrapped = gym.wrappers.TransformReward(gym.make("okbc/MountainCar-v0"), lambda r: 2 * r)
+    with pytest.raises(ValueError, match="wrapped in TransformReward"):
+        SarsaLambda(wrapped, Fourier(), path="compiled")
+    assert not SarsaLambda(wrapped, Fourier()).uses_compiled_path
+
+
+def test_a_basis_serves_one_agent():
+    basis = Fourier()
+    SarsaLambda(gym.make("okbc/MountainCar-v0"), basis)
+    with pytest.raises(RuntimeError, match="already bound"):
+        SarsaLambda(gym.make("okbc/MountainCar-v0"), basis)

@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: test reproduce lint bench clean
+.PHONY: test reproduce results lint bench clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -20,12 +20,17 @@ test: $(VENV)/.installed-test
 reproduce: $(VENV)/.installed-test
 	$(BIN)/okbc reproduce
 
+# The full study (sensitivity, tuned settings) behind docs/results/REPORT.md; about an hour.
+results: $(VENV)/.installed-test
+	$(BIN)/okbc reproduce --full --out results/full --report docs/results
+
 lint: $(VENV)/.installed-test
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/ruff format --check src tests benchmarks
 
 bench: $(VENV)/.installed-test
 	$(BIN)/python benchmarks/envs.py
+	$(BIN)/python benchmarks/agents.py
 
 clean:
 	rm -rf $(VENV) build src/*.egg-info .pytest_cache

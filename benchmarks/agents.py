@@ -73,8 +73,10 @@ def plain_run(env_id, kind, bounds, alpha, episodes, agent):
 
 def compare_paths(episodes: int) -> None:
     print(f"SARSA(lambda), {episodes} episodes, seed {SEED}; compile time excluded\n")
-    header = (f"{'task':<15}{'basis':<12}{'steps':>8}{'compiled/s':>12}{'generic/s':>11}"
-              f"{'plain/s':>10}{'comp/plain':>11}{'gen/plain':>10}  same numbers")  # fmt: skip
+    header = (
+        f"{'task':<15}{'basis':<12}{'steps':>8}{'compiled/s':>12}{'generic/s':>11}"
+        f"{'plain/s':>10}{'comp/plain':>11}{'gen/plain':>10}  same numbers"
+    )
     print(header)
     print("-" * len(header))
     for gym_id, bounds, fourier_alpha in TASKS:

@@ -37,8 +37,9 @@ def greedy(q: np.ndarray, rng: SplitMix64) -> int:
 class PlainKernelClustering:
     """Eqs. 9-15 with numpy arrays that grow by ``np.vstack``, one cluster at a time."""
 
-    def __init__(self, n_dims, n_actions, k_min=0.5, eta=0.05, sigma0=0.03, p0=0.8,
-                 new_weight_scale=0.01):  # fmt: skip
+    def __init__(
+        self, n_dims, n_actions, k_min=0.5, eta=0.05, sigma0=0.03, p0=0.8, new_weight_scale=0.01
+    ):
         self.k_min, self.eta, self.var0 = k_min, eta, sigma0**2
         self.n_actions, self.new_weight_scale = n_actions, new_weight_scale
         total = 1.0 / p0

@@ -17,8 +17,16 @@ CARTPOLE_BOUNDS = [(-2.4, 2.4), (-6.0, 6.0), (-0.21, 0.21), (-6.0, 6.0)]
 
 
 def settings(**overrides):
-    base = dict(alpha=0.1, gamma=0.9, lam=0.5, epsilon=0.0, replacing=False, new_weight=0,
-                new_weight_scale=0.0, cluster_first=True)  # fmt: skip
+    base = dict(
+        alpha=0.1,
+        gamma=0.9,
+        lam=0.5,
+        epsilon=0.0,
+        replacing=False,
+        new_weight=0,
+        new_weight_scale=0.0,
+        cluster_first=True,
+    )
     return K.make_settings(**{**base, **overrides})
 
 
@@ -55,9 +63,24 @@ def fourier_transition(terminated, truncated):
     phi_s = np.zeros((4, 2))
     s, s_next = np.array([0.0]), np.array([1.0])
     basis.kernels[0](basis.state, 4, s, phi_s)
-    out = K.specialize(basis.kernels).transition(basis.state, 4, w, e, basis.step_scale(), phi_s,
-                       np.zeros((4, 2)), np.zeros(2), s, 0, -1.0, s_next, terminated, truncated,
-                       settings(gamma=1.0, lam=0.9, alpha=0.1), np.zeros(1, np.uint64))  # fmt: skip
+    out = K.specialize(basis.kernels).transition(
+        basis.state,
+        4,
+        w,
+        e,
+        basis.step_scale(),
+        phi_s,
+        np.zeros((4, 2)),
+        np.zeros(2),
+        s,
+        0,
+        -1.0,
+        s_next,
+        terminated,
+        truncated,
+        settings(gamma=1.0, lam=0.9, alpha=0.1),
+        np.zeros(1, np.uint64),
+    )
     return out, e
 
 
@@ -99,8 +122,9 @@ def test_compiled_and_generic_paths_give_identical_numbers(env_id, bounds, kind)
     for path in ("compiled", "generic"):
         env = gym.make(env_id, max_steps=400) if "RLGlue" in env_id else gym.make(env_id)
         alpha = 0.001 if kind == "fourier" else None  # 6-d Acrobot: 4096 features per action
-        agent = SarsaLambda(env, make_basis(kind, bounds), alpha=alpha, seed=3, path=path,
-                            epsilon=0.05)  # fmt: skip
+        agent = SarsaLambda(
+            env, make_basis(kind, bounds), alpha=alpha, seed=3, path=path, epsilon=0.05
+        )
         assert agent.uses_compiled_path == (path == "compiled")
         runs[path] = agent.learn(episodes=6), agent
     (compiled, a), (generic, b) = runs["compiled"], runs["generic"]
@@ -146,8 +170,10 @@ def test_same_seed_same_numbers_other_seed_other_numbers():
 
 
 def mean_steps(env, basis, episodes, seeds, **agent_kwargs):
-    curves = [SarsaLambda(env(), basis(), seed=s, **agent_kwargs).learn(episodes=episodes)["steps"]
-              for s in seeds]  # fmt: skip
+    curves = [
+        SarsaLambda(env(), basis(), seed=s, **agent_kwargs).learn(episodes=episodes)["steps"]
+        for s in seeds
+    ]
     return np.mean(curves, axis=0)
 
 

@@ -34,11 +34,15 @@ def test_plain_reference_matches_okbc(kind):
 
     env = gym.make(env_id)
     lo, high = env.observation_space.low.astype(float), env.observation_space.high.astype(float)
-    plain_basis = (plain_sarsa.PlainKernelClustering(2, 3) if kind == "clustering"
-                   else plain_sarsa.PlainFourier(2, 3))  # fmt: skip
+    plain_basis = (
+        plain_sarsa.PlainKernelClustering(2, 3)
+        if kind == "clustering"
+        else plain_sarsa.PlainFourier(2, 3)
+    )
     env_seed, rng_state = plain_seeds()
-    steps, w = plain_sarsa.learn(env, plain_basis, episodes, agent.alpha, lo, high, rng_state,
-                                 env_seed)  # fmt: skip
+    steps, w = plain_sarsa.learn(
+        env, plain_basis, episodes, agent.alpha, lo, high, rng_state, env_seed
+    )
     np.testing.assert_array_equal(steps, ours)
     n = agent.basis.n_features
     assert w.shape == (n,)

@@ -161,9 +161,23 @@ def begin_episode(basis, n, w, e, phi_s, q, s, settings, rng):
 
 
 def transition(
-    basis, n, w, e, scale, phi_s, phi_next, q,
-    s, a, reward, s_next, terminated, truncated, settings, rng,
-):  # fmt: skip
+    basis,
+    n,
+    w,
+    e,
+    scale,
+    phi_s,
+    phi_next,
+    q,
+    s,
+    a,
+    reward,
+    s_next,
+    terminated,
+    truncated,
+    settings,
+    rng,
+):
     """Learn from (s, a, r, s'); returns (a', n, delta). ``phi_next`` receives phi(s', .).
 
     Terminated: no bootstrap. Truncated: bootstrap from Q(s', a'), then clear the traces.
@@ -211,9 +225,23 @@ def make_room(basis, max_features, w, e, scale, phi_s, phi_next):
 
 
 def run_episode(
-    basis, n, max_features, w, e, scale, phi_s, phi_next, q, lo, width, state, obs, max_steps,
-    settings, rng,
-):  # fmt: skip
+    basis,
+    n,
+    max_features,
+    w,
+    e,
+    scale,
+    phi_s,
+    phi_next,
+    q,
+    lo,
+    width,
+    state,
+    obs,
+    max_steps,
+    settings,
+    rng,
+):
     """A whole episode inside numba, from the task's ``state`` with first observation ``obs``.
 
     Returns (steps, return, status, n, basis, w, e, scale, phi_s, phi_next, state): the arrays
@@ -221,8 +249,9 @@ def run_episode(
     """
     s = scale_state(obs, lo, width)
     if is_full(n, w.shape[0], max_features):
-        basis, w, e, scale, phi_s, phi_next = make_room(basis, max_features, w, e, scale, phi_s,
-                                                        phi_next)  # fmt: skip
+        basis, w, e, scale, phi_s, phi_next = make_room(
+            basis, max_features, w, e, scale, phi_s, phi_next
+        )
     a, n = begin_episode(basis, n, w, e, phi_s, q, s, settings, rng)
     steps, total = 0, 0.0
     while True:
@@ -232,10 +261,27 @@ def run_episode(
         truncated = not terminated and max_steps >= 0 and steps >= max_steps
         s_next = scale_state(task_observe(state), lo, width)
         if is_full(n, w.shape[0], max_features):
-            basis, w, e, scale, phi_s, phi_next = make_room(basis, max_features, w, e, scale,
-                                                            phi_s, phi_next)  # fmt: skip
-        a, n, delta = transition(basis, n, w, e, scale, phi_s, phi_next, q, s, a, reward, s_next,
-                                 terminated, truncated, settings, rng)  # fmt: skip
+            basis, w, e, scale, phi_s, phi_next = make_room(
+                basis, max_features, w, e, scale, phi_s, phi_next
+            )
+        a, n, delta = transition(
+            basis,
+            n,
+            w,
+            e,
+            scale,
+            phi_s,
+            phi_next,
+            q,
+            s,
+            a,
+            reward,
+            s_next,
+            terminated,
+            truncated,
+            settings,
+            rng,
+        )
         if not math.isfinite(delta):
             return steps, total, STATUS_DIVERGED, n, basis, w, e, scale, phi_s, phi_next, state
         if terminated or truncated:

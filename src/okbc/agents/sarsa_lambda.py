@@ -15,11 +15,9 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import time
 import zipfile
 from pathlib import Path
-from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -27,6 +25,7 @@ from gymnasium import spaces
 from gymnasium.wrappers import OrderEnforcing, PassiveEnvChecker, TimeLimit
 
 from okbc import _rng
+from okbc._io import atomic_savez
 from okbc.agents import _kernels as K
 from okbc.bases import BASES, Basis
 from okbc.bases.base import scale_state
@@ -200,10 +199,23 @@ class SarsaLambda:
         run_episode = K.specialize(b.kernels, (task.step, task.observe)).run_episode
         steps, total, status, n, b.state, self.w, self.e, self.scale, phi_s, phi_next, state = (
             run_episode(
-                b.state, b.n_features, b.max_features, self.w, self.e, self.scale, *self._phi,
-                self._q, b.lo, b.width, raw.state.copy(), obs, max_steps, settings, self._rng,
+                b.state,
+                b.n_features,
+                b.max_features,
+                self.w,
+                self.e,
+                self.scale,
+                *self._phi,
+                self._q,
+                b.lo,
+                b.width,
+                raw.state.copy(),
+                obs,
+                max_steps,
+                settings,
+                self._rng,
             )
-        )  # fmt: skip
+        )
         b.n_features = n
         self._phi = (phi_s, phi_next)
         raw.state = state
@@ -225,9 +237,23 @@ class SarsaLambda:
             self._make_room()
             phi_s, phi_next = self._phi
             a, b.n_features, delta = kernels.transition(
-                b.state, b.n_features, self.w, self.e, self.scale, phi_s, phi_next, self._q, s, a,
-                float(reward), s_next, bool(terminated), bool(truncated), settings, self._rng,
-            )  # fmt: skip
+                b.state,
+                b.n_features,
+                self.w,
+                self.e,
+                self.scale,
+                phi_s,
+                phi_next,
+                self._q,
+                s,
+                a,
+                float(reward),
+                s_next,
+                bool(terminated),
+                bool(truncated),
+                settings,
+                self._rng,
+            )
             if not np.isfinite(delta):
                 return steps, total, steps
             if terminated or truncated:
@@ -286,8 +312,12 @@ class SarsaLambda:
             "format": FILE_FORMAT,
             "basis": {"name": type(b).__name__, "params": b.get_params()},
             "agent": {
-                "alpha": self.alpha, "gamma": self.gamma, "lam": self.lam,
-                "epsilon": self.epsilon, "traces": self.traces, "seed": self.seed,
+                "alpha": self.alpha,
+                "gamma": self.gamma,
+                "lam": self.lam,
+                "epsilon": self.epsilon,
+                "traces": self.traces,
+                "seed": self.seed,
                 "path": self.path,
             },
             "n_features": b.n_features,
@@ -295,7 +325,7 @@ class SarsaLambda:
             "lo": b.lo.tolist(),
             "high": (b.lo + b.width).tolist(),
             "episodes_done": self.episodes_done,
-        }  # fmt: skip
+        }
         arrays = {f"basis.{k}": v for k, v in b.arrays().items()}
         arrays.update(w=self.w, scale=self.scale, rng=self._rng)
         atomic_savez(path, meta=np.array(json.dumps(meta)), **arrays)
@@ -319,8 +349,9 @@ class SarsaLambda:
                 )
         agent = cls(None, basis, **meta["agent"])
         basis.bind(space, meta["n_actions"])
-        basis.set_state({k[6:]: v for k, v in arrays.items() if k.startswith("basis.")},
-                        meta["n_features"])  # fmt: skip
+        basis.set_state(
+            {k[6:]: v for k, v in arrays.items() if k.startswith("basis.")}, meta["n_features"]
+        )
         agent._allocate()
         agent.w, agent.scale, agent._rng = arrays["w"], arrays["scale"], arrays["rng"]
         agent.e = np.zeros_like(agent.w)
@@ -362,19 +393,6 @@ def compiled_task_of(env: gym.Env):
     task = layer.compiled_task
     caps += [task.max_steps] if task.max_steps is not None else []
     return task._replace(max_steps=min(caps) if caps else None), None
-
-
-def atomic_savez(path: Path, **arrays: Any) -> None:
-    """``np.savez`` to a temporary file in the same folder, then rename over ``path``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
 
 
 def read_agent_file(path: Path) -> tuple[dict, dict[str, np.ndarray]]:

@@ -212,7 +212,10 @@ class KernelClustering(Basis):
         super().__init__(state_bounds)
         self.k_min = check_in_range("k_min", k_min, 0.0, 1.0, low_open=True)
         self.eta = check_in_range("eta", eta, 0.0, 1.0, low_open=True, high_open=True)
-        sigma = np.atleast_1d(np.asarray(sigma0, dtype=np.float64))
+        try:
+            sigma = np.atleast_1d(np.asarray(sigma0, dtype=np.float64))
+        except (TypeError, ValueError):
+            sigma = np.array([np.nan])
         if sigma.ndim != 1 or not np.all(np.isfinite(sigma)) or not np.all(sigma > 0):
             raise ValueError(f"sigma0 must be a positive number or a list of them, got {sigma0!r}")
         self.sigma0 = sigma0
@@ -252,8 +255,14 @@ class KernelClustering(Basis):
         constants["max_clusters"] = self.max_features
         cap = min(self.initial_capacity, self.max_features)
         d = self.n_dims
-        self.state = (constants, np.ascontiguousarray(sigma**2), np.zeros((cap, d)),
-                      np.ones((cap, d)), np.ones((cap, m)), np.ones(cap))  # fmt: skip
+        self.state = (
+            constants,
+            np.ascontiguousarray(sigma**2),
+            np.zeros((cap, d)),
+            np.ones((cap, d)),
+            np.ones((cap, m)),
+            np.ones(cap),
+        )
         self.n_features = 0
 
     @property

@@ -110,7 +110,22 @@ def observe_rlglue(state):
 
 
 class CartPole(OkbcEnv):
-    """Cart-Pole as a ``gymnasium.Env``; see the module docstring for the two variants."""
+    """Cart-Pole as a ``gymnasium.Env``; the module docstring describes the two variants.
+
+    Parameters
+    ----------
+    variant : {"gymnasium", "rlglue"}, default "gymnasium"
+        Gymnasium's task exactly, or the RL-Library task the paper ran.
+    random_start : bool, default False
+        ``variant="rlglue"`` only: RL-Library's random start instead of its fixed one.
+    reward : {"paper", "rlglue"} or None, default None
+        ``variant="rlglue"`` only: +1 per step as the paper states (``None`` means
+        ``"paper"``), or RL-Library's 0 per step and -1 on failure.
+    max_steps : int > 0 or None, default None
+        Truncate an episode after this many steps (``None``: never).
+    render_mode : None
+        okbc's tasks do not render.
+    """
 
     def __init__(
         self,

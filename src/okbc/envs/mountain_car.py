@@ -76,7 +76,19 @@ def observe_rlglue(state):
 
 
 class MountainCar(OkbcEnv):
-    """Mountain Car as a ``gymnasium.Env``; see the module docstring for the two variants."""
+    """Mountain Car as a ``gymnasium.Env``; the module docstring describes the two variants.
+
+    Parameters
+    ----------
+    variant : {"gymnasium", "rlglue"}, default "gymnasium"
+        Gymnasium's task exactly, or the RL-Library task the paper ran.
+    random_start : bool, default False
+        ``variant="rlglue"`` only: RL-Library's random start instead of its fixed one.
+    max_steps : int > 0 or None, default None
+        Truncate an episode after this many steps (``None``: never).
+    render_mode : None
+        okbc's tasks do not render.
+    """
 
     def __init__(
         self,

@@ -1,0 +1,208 @@
+"""The ``okbc`` command: a thin layer over :mod:`okbc.experiments` and :mod:`okbc.figures`."""
+
+from __future__ import annotations
+
+import argparse
+import inspect
+import re
+import sys
+import tomllib
+from pathlib import Path
+
+from okbc import figures
+from okbc.agents import SarsaLambda
+from okbc.bases import BASES
+from okbc.envs import RLGLUE_MAX_STEPS, TASKS, VARIANTS
+from okbc.experiments import Experiment, load_results, run_experiment
+from okbc.experiments.config import DEFAULT_STATE_BOUNDS, ENV_IDS, parse_assignments
+
+EXPERIMENT_KEYS = ("task", "variant", "basis", "episodes", "runs", "seed", "label")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.command(args)
+    except (ValueError, TypeError, FileNotFoundError, tomllib.TOMLDecodeError) as exc:
+        parser.exit(2, f"okbc: error: {exc}\n")
+    except KeyboardInterrupt:
+        parser.exit(130, "okbc: interrupted; run the same command again to resume\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="okbc",
+        description="Online basis construction for reinforcement learning (Tziortziotis & "
+        "Blekas 2012): run experiments, draw figures, reproduce the paper.",
+    )
+    commands = parser.add_subparsers(title="commands", required=True, metavar="COMMAND")
+
+    run = commands.add_parser(
+        "run",
+        help="run an experiment (resumes an interrupted one)",
+        description="Run `runs` independent runs of `episodes` episodes "
+        "into --out; run again to resume.",
+    )
+    run.add_argument(
+        "--config",
+        type=Path,
+        help="TOML file: task, variant, basis, episodes, "
+        "runs, seed, label and a [settings] table; flags override it",
+    )
+    run.add_argument("--task", choices=sorted(TASKS))
+    run.add_argument("--variant", choices=VARIANTS, help="default: rlglue")
+    run.add_argument("--basis", choices=sorted(BASES), help="default: kernel_clustering")
+    run.add_argument(
+        "--set",
+        dest="settings",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="a task, basis or agent setting (see `okbc info`); repeatable",
+    )
+    run.add_argument("--episodes", type=int)
+    run.add_argument("--runs", type=int)
+    run.add_argument("--seed", type=int)
+    run.add_argument("--label", help="the method's name in figures")
+    run.add_argument("--out", type=Path, help="results folder (default: results/<name>)")
+    run.add_argument("--workers", type=int, help="processes (default: all cores)")
+    run.set_defaults(command=cmd_run)
+
+    plot = commands.add_parser(
+        "plot",
+        help="draw figures from result folders",
+        description="Learning curves and basis sizes of the given "
+        "experiments (one panel per task), and Mountain Car's clusters.",
+    )
+    plot.add_argument("folders", nargs="+", type=Path, metavar="DIR")
+    plot.add_argument("--out", type=Path, help="figures folder (default: DIR/figures of the first)")
+    plot.add_argument("--smooth", type=int, default=1, help="moving-average window, in episodes")
+    plot.set_defaults(command=cmd_plot)
+
+    reproduce = commands.add_parser(
+        "reproduce",
+        help="the paper's Figure 1 and its claims",
+        description="Run the paper's experiment and write "
+        "REPORT.md and figures; --full adds the sensitivity study "
+        "and each method at its best setting.",
+    )
+    reproduce.add_argument("--full", action="store_true")
+    reproduce.add_argument(
+        "--out", type=Path, help="results folder (default: results/reproduce[-full])"
+    )
+    reproduce.add_argument(
+        "--report", type=Path, help="where REPORT.md and figures/ go (default: --out)"
+    )
+    reproduce.add_argument("--workers", type=int, help="processes (default: all cores)")
+    reproduce.set_defaults(command=cmd_reproduce)
+
+    info = commands.add_parser("info", help="tasks, bases and settings with their defaults")
+    info.set_defaults(command=cmd_info)
+    return parser
+
+
+def experiment_from_args(args: argparse.Namespace) -> Experiment:
+    config: dict = {}
+    if args.config is not None:
+        config = tomllib.loads(args.config.read_text())
+        unknown = sorted(set(config) - {*EXPERIMENT_KEYS, "settings"})
+        if unknown:
+            raise ValueError(
+                f"{args.config}: unknown key {unknown[0]!r}; allowed: "
+                f"{', '.join((*EXPERIMENT_KEYS, 'settings'))}"
+            )
+    for key in EXPERIMENT_KEYS:
+        if getattr(args, key) is not None:
+            config[key] = getattr(args, key)
+    config["settings"] = {**config.get("settings", {}), **parse_assignments(args.settings)}
+    if "task" not in config:
+        raise ValueError("no task: give --task or a config file with task = ...")
+    config.setdefault("basis", "kernel_clustering")
+    return Experiment.from_dict(config)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    exp = experiment_from_args(args)  # refused here, before any work, if anything is off
+    out = args.out or Path("results") / exp.name
+    records = run_experiment(exp, out, args.workers)
+    steps = records["steps"]
+    print(
+        f"{exp.name}: mean steps per episode {steps.mean():,.1f}, last 10 episodes "
+        f"{steps[:, -10:].mean():,.1f} over {steps.shape[0]} runs; results in {out}"
+    )
+    return 0
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    results = [load_results(folder) for folder in args.folders]
+    out = args.out or args.folders[0] / "figures"
+    written = figures.learning_curves(results, out / "learning_curves", window=args.smooth)
+    written += figures.basis_sizes(results, out / "basis_size")
+    for result in results:
+        exp = result.experiment
+        if exp.task == "mountain_car" and exp.basis == "kernel_clustering":
+            agent = result.folder / "runs" / "run-0000.agent.npz"
+            written += figures.mountain_car_clusters(agent, out / f"clusters-{result.folder.name}")
+    print("\n".join(str(p) for p in written))
+    return 0
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from okbc.experiments.reproduce import reproduce
+
+    out = args.out or Path("results") / ("reproduce-full" if args.full else "reproduce")
+    reproduce(out, args.report, full=args.full, workers=args.workers)
+    return 0
+
+
+def parameter_docs(cls) -> dict[str, str]:
+    """name -> first sentence of its description, from a numpydoc "Parameters" section."""
+    docs, name = {}, None
+    for line in inspect.getdoc(cls).splitlines():
+        match = re.match(r"^(\w+) : ", line)
+        if match:
+            name = match.group(1)
+            docs[name] = ""
+        elif name and line.startswith("    "):
+            docs[name] = (docs[name] + " " + line.strip()).strip()
+    return {k: re.split(r"\.\s+(?=[A-Z`])", v)[0].rstrip(".") for k, v in docs.items()}
+
+
+def _describe_parameters(callable_, docs: dict[str, str], skip: set[str]) -> list[str]:
+    lines = []
+    for name, p in inspect.signature(callable_).parameters.items():
+        if name in skip or p.kind is not p.POSITIONAL_OR_KEYWORD:
+            continue
+        meaning = docs.get(name, "")
+        lines.append(f"    {name} = {p.default!r}" + (f"  -- {meaning}" if meaning else ""))
+    return lines
+
+
+def cmd_info(args: argparse.Namespace) -> int:
+    skip = {"self", "env", "basis", "seed", "path", "variant", "render_mode"}
+    lines = ["Tasks (--task), variants (--variant): gymnasium | rlglue"]
+    for task, cls in TASKS.items():
+        ids = ", ".join(ENV_IDS[task, v] for v in VARIANTS)
+        summary = inspect.getdoc(sys.modules[cls.__module__]).splitlines()[0]
+        lines.append(f"  {task}: {summary}")
+        lines.append(f"    ids: {ids}")
+        lines += _describe_parameters(cls, parameter_docs(cls), skip)
+        lines.append(
+            f"    (experiments use the registered ids: the RL-Glue ones cap episodes at "
+            f"{RLGLUE_MAX_STEPS:,} steps)"
+        )
+        if task in DEFAULT_STATE_BOUNDS:
+            lines.append(f"    (state_bounds default in experiments: {DEFAULT_STATE_BOUNDS[task]})")
+    lines.append("\nBases (--basis), settings for --set:")
+    for name, cls in BASES.items():
+        lines.append(f"  {name}: {inspect.getdoc(cls).splitlines()[0]}")
+        lines += _describe_parameters(cls, parameter_docs(cls), skip)
+    lines.append("\nAgent (SARSA(lambda)), settings for --set:")
+    lines += _describe_parameters(SarsaLambda, parameter_docs(SarsaLambda), skip)
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

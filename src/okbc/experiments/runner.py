@@ -1,0 +1,284 @@
+"""Running an experiment: runs in parallel, results on disk, atomically, resumable.
+
+Folder layout::
+
+    OUT/config.json              the experiment, okbc's version and source revision
+    OUT/runs/run-0003.csv        per-episode records of run 3, written when the run ends
+    OUT/runs/run-0003.agent.npz  the agent at the end of run 3 (SarsaLambda.load reads it)
+    OUT/episodes.csv             all runs' records, written when every run has ended
+
+Every file is written to a temporary name and renamed. Running the same experiment into the
+same folder again skips the runs that have their CSV and completes the rest; each run depends
+only on its own seed, so the results equal those of an uninterrupted run.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import multiprocessing
+import os
+import queue
+import subprocess
+import sys
+import time
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+import okbc
+from okbc._io import atomic_write_text, remove_stale_temporaries
+from okbc.experiments.config import Experiment
+
+COLUMNS = ("run", "episode", "steps", "return", "basis_size", "seconds")
+CHUNKS = 20  # progress reports per run
+
+
+def source_revision() -> str:
+    """The git commit okbc runs from (with ``-dirty`` for local changes), or ``"unknown"``."""
+    root = Path(__file__).resolve().parents[3]
+
+    def git(*args: str) -> str:
+        result = subprocess.run(
+            ["git", *args], cwd=root, capture_output=True, text=True, check=True, timeout=10
+        )
+        return result.stdout.strip()
+
+    try:
+        commit = git("rev-parse", "HEAD")
+        dirty = git("status", "--porcelain", "--untracked-files=no")
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return commit + ("-dirty" if dirty.strip() else "")
+
+
+def run_csv(out: Path, run: int) -> Path:
+    return out / "runs" / f"run-{run:04d}.csv"
+
+
+def agent_file(out: Path, run: int) -> Path:
+    return out / "runs" / f"run-{run:04d}.agent.npz"
+
+
+def read_run(path: Path, episodes: int) -> dict[str, np.ndarray] | None:
+    """A finished run's records, or None when the file is missing or not a whole run."""
+    try:
+        rows = list(csv.DictReader(path.read_text().splitlines()))
+        if len(rows) != episodes or tuple(rows[0]) != COLUMNS:
+            return None
+        return {c: np.array([float(r[c]) for r in rows]) for c in COLUMNS}
+    except (OSError, ValueError, KeyError, IndexError):
+        return None
+
+
+def records_csv(run: int, records: dict[str, np.ndarray]) -> str:
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(COLUMNS)
+    for i in range(len(records["steps"])):
+        writer.writerow(
+            [
+                run,
+                int(records["episode"][i]),
+                int(records["steps"][i]),
+                repr(float(records["return"][i])),
+                int(records["basis_size"][i]),
+                f"{records['seconds'][i]:.6f}",
+            ]
+        )
+    return buffer.getvalue()
+
+
+def execute_run(experiment: dict, run: int, out: str, progress=None) -> int:
+    """Learn one run and write its files; returns its total steps. Runs in a worker process."""
+    exp = Experiment.from_dict(experiment)
+    agent = exp.build(run)
+    chunk = max(1, exp.episodes // CHUNKS)
+    parts = []
+    done = 0
+    while done < exp.episodes:
+        records = agent.learn(episodes=min(chunk, exp.episodes - done))
+        parts.append(records)
+        done += len(records["steps"])
+        if progress is not None:
+            progress.put((run, len(records["steps"]), int(records["steps"].sum())))
+    merged = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+    out_dir = Path(out)
+    agent.save(agent_file(out_dir, run))
+    atomic_write_text(run_csv(out_dir, run), records_csv(run, merged))
+    return int(merged["steps"].sum())
+
+
+def prepare_folder(exp: Experiment, out: Path) -> None:
+    """Create ``out`` with its config.json, or check that it holds this same experiment."""
+    config_path = out / "config.json"
+    if config_path.exists():
+        try:
+            stored = json.loads(config_path.read_text())["experiment"]
+        except (json.JSONDecodeError, KeyError) as exc:
+            raise ValueError(f"{config_path} is not an okbc experiment config ({exc})") from exc
+        if stored != exp.to_dict():
+            changed = sorted(k for k in exp.to_dict() if stored.get(k) != exp.to_dict()[k])
+            raise ValueError(
+                f"{out} holds a different experiment (differs in {', '.join(changed)}); "
+                "choose another output folder or delete this one"
+            )
+    else:
+        config = {
+            "experiment": exp.to_dict(),
+            "okbc_version": okbc.__version__,
+            "source_revision": source_revision(),
+        }
+        atomic_write_text(config_path, json.dumps(config, indent=2) + "\n")
+    (out / "runs").mkdir(parents=True, exist_ok=True)
+    remove_stale_temporaries(out)
+    remove_stale_temporaries(out / "runs")
+
+
+@dataclass
+class Progress:
+    """Runs done, episodes, steps per second and ETA: one updating line on a terminal, plain
+    log lines (at most every ``log_every`` seconds) elsewhere."""
+
+    name: str
+    total_runs: int
+    total_episodes: int
+    stream: object = sys.stderr
+    log_every: float = 10.0
+
+    def __post_init__(self) -> None:
+        self.start = time.monotonic()
+        self.runs = self.episodes = self.steps = 0
+        self.last_log = 0.0
+        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+
+    def update(self, episodes: int = 0, steps: int = 0, runs: int = 0) -> None:
+        self.episodes += episodes
+        self.steps += steps
+        self.runs += runs
+        now = time.monotonic()
+        if self.tty or runs or now - self.last_log >= self.log_every:
+            self.last_log = now
+            self._show(now - self.start)
+
+    def _show(self, elapsed: float) -> None:
+        rate = self.steps / elapsed if elapsed > 0 else 0.0
+        share = self.episodes / self.total_episodes if self.total_episodes else 1.0
+        eta = elapsed * (1 - share) / share if share > 0 else float("nan")
+        line = (
+            f"{self.name}: runs {self.runs}/{self.total_runs} | episodes "
+            f"{self.episodes}/{self.total_episodes} | {rate:,.0f} steps/s | "
+            f"ETA {_clock(eta)}"
+        )
+        if self.tty:
+            print(
+                f"\r{line}\033[K",
+                end="" if self.runs < self.total_runs else "\n",
+                file=self.stream,
+                flush=True,
+            )
+        else:
+            print(line, file=self.stream, flush=True)
+
+
+def _clock(seconds: float) -> str:
+    if not np.isfinite(seconds):
+        return "--:--"
+    minutes, secs = divmod(int(seconds), 60)
+    hours, minutes = divmod(minutes, 60)
+    return f"{hours}:{minutes:02d}:{secs:02d}" if hours else f"{minutes}:{secs:02d}"
+
+
+def run_experiment(
+    exp: Experiment, out: str | os.PathLike, workers: int | None = None, stream=sys.stderr
+) -> dict[str, np.ndarray]:
+    """Run (or finish) ``exp`` into ``out``; returns its records as (runs, episodes) arrays."""
+    return run_experiments([(exp, Path(out))], workers, stream, exp.name)[0]
+
+
+def run_experiments(
+    jobs: list[tuple[Experiment, Path]],
+    workers: int | None = None,
+    stream=sys.stderr,
+    name: str = "experiments",
+) -> list[dict[str, np.ndarray]]:
+    """Run (or finish) every (experiment, folder) pair, all runs in one pool of processes.
+
+    ``workers``: processes (default: the machine's cores, at most one per pending run); 1 runs
+    everything in this process. Returns each experiment's records, in order.
+    """
+    for exp, out in jobs:
+        prepare_folder(exp, Path(out))
+    pending = [
+        (exp, Path(out), run)
+        for exp, out in jobs
+        for run in range(exp.runs)
+        if read_run(run_csv(Path(out), run), exp.episodes) is None
+    ]
+    total_runs = sum(exp.runs for exp, _ in jobs)
+    progress = Progress(name, total_runs, sum(exp.runs * exp.episodes for exp, _ in jobs), stream)
+    done = progress.total_episodes - sum(exp.episodes for exp, _, _ in pending)
+    progress.update(episodes=done, runs=total_runs - len(pending))
+    workers = min(workers or os.cpu_count() or 1, max(len(pending), 1))
+    if workers == 1:
+        for exp, out, run in pending:
+            execute_run(exp.to_dict(), run, str(out), _DirectReports(progress))
+            progress.update(runs=1)
+    elif pending:
+        _run_in_pool(pending, workers, progress)
+    results = []
+    for exp, out in jobs:
+        records = collect(exp, Path(out))
+        text = "".join(run_csv(Path(out), r).read_text().split("\n", 1)[1] for r in range(exp.runs))
+        atomic_write_text(Path(out) / "episodes.csv", ",".join(COLUMNS) + "\n" + text)
+        results.append(records)
+    return results
+
+
+def _run_in_pool(pending: list[tuple[Experiment, Path, int]], workers: int, progress) -> None:
+    context = multiprocessing.get_context()  # each run depends only on its own seed
+    with context.Manager() as manager, ProcessPoolExecutor(workers, mp_context=context) as pool:
+        messages = manager.Queue()
+        futures = {
+            pool.submit(execute_run, exp.to_dict(), run, str(out), messages)
+            for exp, out, run in pending
+        }
+        while futures:
+            finished, futures = wait(futures, timeout=0.5, return_when=FIRST_COMPLETED)
+            _drain(messages, progress)
+            for future in finished:
+                future.result()  # a failed run raises here, with the worker's error
+                progress.update(runs=1)
+        _drain(messages, progress)
+
+
+class _DirectReports:
+    """The queue interface of ``execute_run``'s progress reports, in this process."""
+
+    def __init__(self, progress: Progress) -> None:
+        self.progress = progress
+
+    def put(self, message) -> None:
+        _, episodes, steps = message
+        self.progress.update(episodes=episodes, steps=steps)
+
+
+def _drain(messages, progress) -> None:
+    while True:
+        try:
+            _, episodes, steps = messages.get_nowait()
+        except queue.Empty:
+            return
+        progress.update(episodes=episodes, steps=steps)
+
+
+def collect(exp: Experiment, out: Path) -> dict[str, np.ndarray]:
+    """All runs' records as (runs, episodes) arrays; an error if a run is unfinished."""
+    runs = [read_run(run_csv(out, r), exp.episodes) for r in range(exp.runs)]
+    missing = [r for r, records in enumerate(runs) if records is None]
+    if missing:
+        raise RuntimeError(f"{out}: runs {missing} have no complete results; run it again")
+    return {c: np.stack([records[c] for records in runs]) for c in COLUMNS}

@@ -1,0 +1,177 @@
+"""Figures: learning curves like the paper's Figure 1, basis sizes, Mountain Car's clusters and
+sensitivity curves. Drawn on ``matplotlib.figure.Figure`` (no pyplot, no display needed) and
+saved as PNG and SVG."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+from matplotlib.colors import ListedColormap
+from matplotlib.figure import Figure
+from matplotlib.patches import Ellipse
+
+from okbc.agents import SarsaLambda
+from okbc.experiments.results import Results, mean_ci, smooth
+
+TASK_TITLES = {"mountain_car": "Mountain Car", "cartpole": "Cart-Pole", "acrobot": "Acrobot"}
+ACTION_NAMES = {"mountain_car": ("push left", "no push", "push right")}
+ACTION_COLOURS = ("#1f77b4", "#7f7f7f", "#d62728")
+FORMATS = ("png", "svg")
+
+
+def method_label(result: Results) -> str:
+    exp = result.experiment
+    if exp.label:
+        return exp.label
+    if exp.basis == "fourier":
+        return f"O({exp.settings.get('order', 3)}) Fourier"
+    return "kernel clustering"
+
+
+def save(fig: Figure, base: Path) -> list[Path]:
+    base.parent.mkdir(parents=True, exist_ok=True)
+    paths = [base.with_suffix(f".{fmt}") for fmt in FORMATS]
+    for path in paths:
+        fig.savefig(path, dpi=150, bbox_inches="tight")
+    return paths
+
+
+def panel_title(result: Results) -> str:
+    """The task, its variant and any task setting (e.g. Cart-Pole's reward)."""
+    exp = result.experiment
+    task_settings = exp.split_settings()[0]
+    extras = "".join(f", {k}={v}" for k, v in sorted(task_settings.items()))
+    return f"{TASK_TITLES[exp.task]} ({exp.variant}{extras})"
+
+
+def _by_task(results: Sequence[Results]) -> dict[str, list[Results]]:
+    """Results grouped into panels: one per task and task settings."""
+    grouped: dict[str, list[Results]] = {}
+    for result in results:
+        grouped.setdefault(panel_title(result), []).append(result)
+    return grouped
+
+
+def _curve_panels(
+    results: Sequence[Results], key: str, ylabel: str, window: int, log: bool, title: str
+) -> Figure:
+    grouped = _by_task(results)
+    cols = 2 if len(grouped) == 4 else min(len(grouped), 3)
+    rows = -(-len(grouped) // cols)
+    fig = Figure(figsize=(5.2 * cols, 3.9 * rows), layout="constrained")
+    axes = fig.subplots(rows, cols, squeeze=False).ravel()
+    for ax in axes[len(grouped) :]:
+        ax.set_visible(False)
+    for ax, (panel, group) in zip(axes, grouped.items(), strict=False):
+        for result in group:
+            mean, ci = mean_ci(smooth(result.records[key], window))
+            episodes = np.arange(1, mean.shape[0] + 1)
+            runs = result.records[key].shape[0]
+            (line,) = ax.plot(episodes, mean, lw=1.6, label=f"{method_label(result)} ({runs} runs)")
+            low = np.maximum(mean - ci, mean.min() / 2) if log else mean - ci  # log axes: > 0
+            ax.fill_between(episodes, low, mean + ci, color=line.get_color(), alpha=0.2, lw=0)
+        ax.set_title(panel, fontsize=10)
+        ax.set_xlabel("episode")
+        ax.set_ylabel(ylabel + (f", {window}-episode moving average" if window > 1 else ""))
+        if log:
+            ax.set_yscale("log")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(title)
+    return fig
+
+
+def learning_curves(
+    results: Sequence[Results],
+    base: Path,
+    window: int = 1,
+    title: str = "Steps per episode: mean over runs, 95% confidence band",
+) -> list[Path]:
+    """Figure 1's layout: one panel per task, methods overlaid (log scale: steps span decades)."""
+    fig = _curve_panels(results, "steps", "steps per episode", window, True, title)
+    return save(fig, base)
+
+
+def basis_sizes(results: Sequence[Results], base: Path) -> list[Path]:
+    """Number of basis functions after each episode (clusters, or the fixed Fourier count)."""
+    fig = _curve_panels(
+        results,
+        "basis_size",
+        "basis functions",
+        1,
+        True,
+        "Basis size: mean over runs, 95% confidence band",
+    )
+    return save(fig, base)
+
+
+def mountain_car_clusters(agent_path: Path, base: Path, resolution: int = 160) -> list[Path]:
+    """A learned Mountain Car agent: greedy policy as background, clusters as 1-sigma ellipses
+    coloured by their most probable action."""
+    agent = SarsaLambda.load(agent_path)
+    basis = agent.basis
+    (x_lo, v_lo), (x_hi, v_hi) = basis.lo, basis.lo + basis.width
+    xs, vs = np.linspace(x_lo, x_hi, resolution), np.linspace(v_lo, v_hi, resolution)
+    policy = np.array([[agent.predict(np.array([x, v]))[0] for x in xs] for v in vs])
+    fig = Figure(figsize=(7.5, 5.2), layout="constrained")
+    ax = fig.subplots()
+    ax.imshow(
+        policy,
+        origin="lower",
+        extent=(x_lo, x_hi, v_lo, v_hi),
+        aspect="auto",
+        cmap=ListedColormap(ACTION_COLOURS),
+        alpha=0.25,
+        vmin=0,
+        vmax=2,
+        interpolation="nearest",
+    )
+    if hasattr(basis, "centroids"):
+        centres, sigmas = basis.centroids, np.sqrt(basis.variances)
+        actions = basis.action_probabilities.argmax(axis=1)
+        for (x, v), (sx, sv), a in zip(centres, sigmas, actions, strict=True):
+            ax.add_patch(
+                Ellipse(
+                    (x, v), 2 * sx, 2 * sv, fill=False, lw=0.6, color=ACTION_COLOURS[a], alpha=0.8
+                )
+            )
+        count = f"{len(centres)} clusters"
+    else:
+        count = f"{basis.n_features} Fourier features"
+    for a, name in enumerate(ACTION_NAMES["mountain_car"]):
+        ax.plot([], [], color=ACTION_COLOURS[a], lw=3, label=name)
+    ax.legend(
+        loc="upper left", fontsize=8, title="greedy action / cluster's action", title_fontsize=8
+    )
+    ax.set_xlim(x_lo, x_hi)
+    ax.set_ylim(v_lo, v_hi)
+    ax.set_xlabel("position")
+    ax.set_ylabel("velocity")
+    ax.set_title(f"Mountain Car after {agent.episodes_done} episodes: {count} (1-sigma ellipses)")
+    return save(fig, base)
+
+
+def sensitivity(
+    table: dict[str, dict[str, list[tuple[float, float, float]]]],
+    base: Path,
+    ylabel: str = "mean steps per episode (all episodes)",
+) -> list[Path]:
+    """One panel per swept setting: ``table[setting][task]`` = [(value, mean, ci)], the paper's
+    default marked."""
+    fig = Figure(figsize=(4.2 * len(table), 3.6), layout="constrained")
+    axes = fig.subplots(1, len(table), squeeze=False)[0]
+    for ax, (setting, per_task) in zip(axes, table.items(), strict=True):
+        for task, points in per_task.items():
+            values, means, cis = (np.array(c, dtype=float) for c in zip(*points, strict=True))
+            ax.errorbar(
+                values, means, yerr=cis, marker="o", ms=4, capsize=3, label=TASK_TITLES[task]
+            )
+        ax.set_xlabel(setting)
+        ax.set_ylabel(ylabel)
+        ax.set_yscale("log")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle("Kernel clustering: sensitivity (95% confidence intervals over tuning seeds)")
+    return save(fig, base)

@@ -1,0 +1,312 @@
+"""The experiment harness and the CLI: files and their contents, resume, refusals, figures."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from okbc.agents import SarsaLambda
+from okbc.cli import main
+from okbc.experiments import Experiment, load_results, run_experiment
+from okbc.experiments import reproduce as rep
+
+OKBC = [sys.executable, "-m", "okbc.cli"]
+
+
+def rows(path: Path) -> list[dict]:
+    return list(csv.DictReader(path.read_text().splitlines()))
+
+
+def without_seconds(path: Path) -> list[tuple]:
+    return [tuple(v for k, v in row.items() if k != "seconds") for row in rows(path)]
+
+
+def test_cli_run_writes_config_records_and_agents(tmp_path, capsys):
+    out = tmp_path / "mc"
+    code = main(
+        [
+            "run",
+            "--task",
+            "mountain_car",
+            "--episodes",
+            "3",
+            "--runs",
+            "2",
+            "--seed",
+            "7",
+            "--set",
+            "max_steps=300",
+            "--set",
+            "sigma0=0.05",
+            "--out",
+            str(out),
+            "--workers",
+            "1",
+        ]
+    )
+    assert code == 0
+    assert "mean steps per episode" in capsys.readouterr().out
+    config = json.loads((out / "config.json").read_text())
+    assert config["experiment"] == {
+        "task": "mountain_car",
+        "basis": "kernel_clustering",
+        "variant": "rlglue",
+        "settings": {"max_steps": 300, "sigma0": 0.05},
+        "episodes": 3,
+        "runs": 2,
+        "seed": 7,
+        "label": "",
+    }
+    assert config["okbc_version"] and config["source_revision"]
+    episodes = rows(out / "episodes.csv")
+    assert len(episodes) == 6
+    assert list(episodes[0]) == ["run", "episode", "steps", "return", "basis_size", "seconds"]
+    assert [(r["run"], r["episode"]) for r in episodes] == [
+        (str(r), str(e)) for r in range(2) for e in range(3)
+    ]
+    for r in episodes:
+        assert 1 <= int(r["steps"]) <= 300
+        assert float(r["return"]) == -int(r["steps"]) + (int(r["steps"]) < 300)
+    agent = SarsaLambda.load(out / "runs" / "run-0001.agent.npz")
+    assert agent.episodes_done == 3
+    assert agent.basis.n_features == int(episodes[-1]["basis_size"])
+    assert not list(out.rglob("*.tmp"))
+
+
+def test_same_experiment_same_numbers_in_a_pool_or_in_process(tmp_path):
+    exp = Experiment(
+        task="acrobot",
+        basis="fourier",
+        episodes=3,
+        runs=3,
+        seed=1,
+        settings={"max_steps": 400, "alpha": 0.002},
+    )
+    serial = run_experiment(exp, tmp_path / "serial", workers=1)
+    pooled = run_experiment(exp, tmp_path / "pooled", workers=2)
+    for key in ("steps", "return", "basis_size"):
+        np.testing.assert_array_equal(serial[key], pooled[key])
+    assert not np.array_equal(serial["steps"][0], serial["steps"][1])  # runs differ
+
+
+def test_killed_run_resumes_to_the_uninterrupted_result(tmp_path):
+    args = [
+        "run",
+        "--task",
+        "acrobot",
+        "--episodes",
+        "8",
+        "--runs",
+        "4",
+        "--seed",
+        "3",
+        "--workers",
+        "1",
+        "--set",
+        "max_steps=1500",
+    ]
+    reference = tmp_path / "reference"
+    assert (
+        subprocess.run([*OKBC, *args, "--out", str(reference)], capture_output=True).returncode == 0
+    )
+
+    interrupted = tmp_path / "interrupted"
+    proc = subprocess.Popen([*OKBC, *args, "--out", str(interrupted)], stderr=subprocess.DEVNULL)
+    first = interrupted / "runs" / "run-0000.csv"
+    deadline = time.monotonic() + 120
+    while not first.exists() and time.monotonic() < deadline:
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    finished = sorted(p.name for p in (interrupted / "runs").glob("run-*.csv"))
+    assert finished and len(finished) < 4, finished  # killed mid-way, some runs lost
+    assert not (interrupted / "episodes.csv").exists()
+
+    resumed = subprocess.run(
+        [*OKBC, *args, "--out", str(interrupted)], capture_output=True, text=True
+    )
+    assert resumed.returncode == 0, resumed.stderr
+    assert f"runs {len(finished)}/4" in resumed.stderr  # the finished runs were not redone
+    assert without_seconds(interrupted / "episodes.csv") == without_seconds(
+        reference / "episodes.csv"
+    )
+    assert not list(interrupted.rglob("*.tmp"))
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--task", "pendulum"], "invalid choice: 'pendulum'"),
+        (["--task", "acrobot", "--basis", "tiles"], "invalid choice: 'tiles'"),
+        (["--task", "acrobot", "--set", "alhpa=0.1"], "unknown setting 'alhpa'"),
+        (["--task", "acrobot", "--set", "alpha=fast"], "alpha must be a number, got 'fast'"),
+        (["--task", "acrobot", "--set", "k_min=2"], r"k_min must be in \(0, 1\], got 2"),
+        (["--task", "acrobot", "--set", "max_steps=0"], "max_steps must be a positive int"),
+        (["--task", "acrobot", "--episodes", "0"], "episodes must be an int >= 1, got 0"),
+        (["--task", "acrobot", "--set", "sigma0"], "--set takes name=value"),
+        (
+            ["--task", "cartpole", "--variant", "gymnasium", "--set", "state_bounds=[[0,1]]"],
+            "state_bounds has 1 pairs but observations have 4",
+        ),
+    ],
+)
+def test_bad_configs_are_refused_before_any_work(tmp_path, args, message, capsys):
+    out = tmp_path / "never"
+    with pytest.raises(SystemExit) as exit_info:
+        main(["run", *args, "--out", str(out)])
+    assert exit_info.value.code == 2
+    assert re.search(message, capsys.readouterr().err)
+    assert not out.exists()
+
+
+def test_toml_config_and_flags_override_it(tmp_path):
+    config = tmp_path / "exp.toml"
+    config.write_text(
+        'task = "mountain_car"\nbasis = "fourier"\nepisodes = 2\nruns = 1\n'
+        "[settings]\nalpha = 0.02\nmax_steps = 200\n"
+    )
+    out = tmp_path / "out"
+    assert (
+        main(
+            [
+                "run",
+                "--config",
+                str(config),
+                "--set",
+                "alpha=0.005",
+                "--out",
+                str(out),
+                "--workers",
+                "1",
+            ]
+        )
+        == 0
+    )
+    stored = json.loads((out / "config.json").read_text())["experiment"]
+    assert stored["basis"] == "fourier" and stored["settings"] == {"alpha": 0.005, "max_steps": 200}
+    (tmp_path / "bad.toml").write_text('task = "acrobot"\nepsiodes = 3\n')
+    with pytest.raises(SystemExit):
+        main(["run", "--config", str(tmp_path / "bad.toml")])
+
+
+def test_a_folder_holding_another_experiment_is_refused(tmp_path):
+    exp = Experiment(
+        task="mountain_car", basis="fourier", episodes=1, runs=1, settings={"max_steps": 50}
+    )
+    run_experiment(exp, tmp_path, workers=1)
+    other = Experiment(
+        task="mountain_car", basis="fourier", episodes=2, runs=1, settings={"max_steps": 50}
+    )
+    with pytest.raises(ValueError, match=r"holds a different experiment .*episodes"):
+        run_experiment(other, tmp_path, workers=1)
+
+
+def test_plot_writes_png_and_svg_without_a_display(tmp_path):
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "MPLBACKEND")}
+    folders = []
+    for basis in ("kernel_clustering", "fourier"):
+        folder = tmp_path / basis
+        subprocess.run(
+            [
+                *OKBC,
+                "run",
+                "--task",
+                "mountain_car",
+                "--basis",
+                basis,
+                "--episodes",
+                "3",
+                "--runs",
+                "2",
+                "--set",
+                "max_steps=500",
+                "--out",
+                str(folder),
+                "--workers",
+                "1",
+            ],
+            check=True,
+            capture_output=True,
+            env=env,
+        )
+        folders.append(str(folder))
+    figs = tmp_path / "figs"
+    done = subprocess.run(
+        [*OKBC, "plot", *folders, "--out", str(figs), "--smooth", "2"],
+        capture_output=True,
+        text=True,
+        env=env,
+    )
+    assert done.returncode == 0, done.stderr
+    for name in ("learning_curves", "basis_size", "clusters-kernel_clustering"):
+        for suffix in ("png", "svg"):
+            path = figs / f"{name}.{suffix}"
+            assert path.stat().st_size > 5_000, path
+    assert (figs / "learning_curves.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_info_lists_tasks_bases_and_settings(capsys):
+    assert main(["info"]) == 0
+    text = capsys.readouterr().out
+    for needle in (
+        "mountain_car",
+        "okbc/Acrobot-RLGlue-v0",
+        "k_min = 0.5",
+        "sigma0 = 0.03",
+        "order = 3",
+        "lam = 0.9",
+        "reward = None",
+    ):
+        assert needle in text
+
+
+def test_reproduce_report_on_a_short_run(tmp_path):
+    """The report's machinery on a short version of the paper's experiment."""
+    tasks = (
+        rep.Task("mountain_car", "mountain_car", 4, {"max_steps": 400}, "Mountain Car"),
+        rep.Task("acrobot", "acrobot", 3, {"max_steps": 400}, "Acrobot"),
+    )
+    jobs = rep.paper_jobs(tmp_path, tasks, runs=3)
+    results = dict(zip(jobs, rep._run(jobs, 2, sys.stderr, "short"), strict=True))
+    claims = rep._claims(results, tasks)
+    assert any("Claim 1" in line for line in claims) and any("Claim 2" in line for line in claims)
+    assert sum("Mountain Car: mean steps" in line for line in claims) == 2
+    assert all(
+        ("supported" in line) or ("contradicted" in line) or ("not shown" in line)
+        for line in claims
+        if line.startswith("- ")
+    )
+    best = rep.best_settings(
+        tasks[0],
+        {
+            ("mountain_car", "kernel_clustering", "sigma0", 0.03): results[
+                "mountain_car", "fourier"
+            ],
+            ("mountain_car", "kernel_clustering", "sigma0", 0.05): results["acrobot", "fourier"],
+            ("mountain_car", "fourier", "alpha", 0.01): results["mountain_car", "fourier"],
+        },
+    )
+    mc, acro = (results[k, "fourier"].steps.mean() for k in ("mountain_car", "acrobot"))
+    assert best["kernel_clustering"] == {"sigma0": 0.03 if mc <= acro else 0.05}
+
+
+@pytest.mark.slow
+def test_make_reproduce_default_end_to_end(tmp_path):
+    done = subprocess.run(
+        [*OKBC, "reproduce", "--out", str(tmp_path)], capture_output=True, text=True
+    )
+    assert done.returncode == 0, done.stderr
+    report = (tmp_path / "REPORT.md").read_text()
+    assert "**Claim 1**" in report and "**Claim 2**" in report
+    assert (tmp_path / "figures" / "figure1.png").exists()
+    assert load_results(tmp_path / "paper" / "acrobot" / "fourier").steps.shape == (10, 150)

@@ -15,6 +15,7 @@ from okbc.bases import BASES
 from okbc.envs import RLGLUE_MAX_STEPS, TASKS, VARIANTS
 from okbc.experiments import Experiment, load_results, run_experiment
 from okbc.experiments.config import DEFAULT_STATE_BOUNDS, ENV_IDS, parse_assignments
+from okbc.experiments.sweep import load_sweep, load_sweep_folder, run_sweep, sensitivity_table
 
 EXPERIMENT_KEYS = ("task", "variant", "basis", "episodes", "runs", "seed", "label")
 
@@ -24,7 +25,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.command(args)
-    except (ValueError, TypeError, FileNotFoundError, tomllib.TOMLDecodeError) as exc:
+    except (ValueError, TypeError, OSError, ImportError, tomllib.TOMLDecodeError) as exc:
         parser.exit(2, f"okbc: error: {exc}\n")
     except KeyboardInterrupt:
         parser.exit(130, "okbc: interrupted; run the same command again to resume\n")
@@ -97,6 +98,23 @@ def build_parser() -> argparse.ArgumentParser:
     reproduce.add_argument("--workers", type=int, help="processes (default: all cores)")
     reproduce.set_defaults(command=cmd_reproduce)
 
+    sweep = commands.add_parser(
+        "sweep",
+        help="settings x seeds, locally or on a Dask cluster",
+        description="Run every (setting, seed) work unit of a sweep "
+        "file into --out; run again to complete an interrupted sweep. "
+        "The file's format: okbc.experiments.sweep's docstring.",
+    )
+    sweep.add_argument("config", type=Path, metavar="CONFIG.toml")
+    sweep.add_argument("--out", type=Path, help="results folder (default: results/<file name>)")
+    sweep.add_argument("--workers", type=int, help="local processes (default: all cores)")
+    sweep.add_argument(
+        "--scheduler",
+        metavar="tcp://HOST:PORT",
+        help="run the units on this Dask scheduler (pip install 'okbc[dask]')",
+    )
+    sweep.set_defaults(command=cmd_sweep)
+
     info = commands.add_parser("info", help="tasks, bases and settings with their defaults")
     info.set_defaults(command=cmd_info)
     return parser
@@ -134,10 +152,37 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    sweep = load_sweep(args.config)  # refused here, before any work, if anything is off
+    out = args.out or Path("results") / args.config.stem
+    summary = run_sweep(sweep, out, args.workers, args.scheduler)
+    print(f"{len(sweep.units())} units done; summary in {summary}")
+    return 0
+
+
+def plot_sweep(folder: Path, out: Path) -> list[Path]:
+    sweep, rows = load_sweep_folder(folder)
+    written = []
+    for score, what in (("mean_steps", "all episodes"), ("final_steps", "last 10 episodes")):
+        table = sensitivity_table(sweep, rows, score)
+        written += figures.sensitivity(
+            table,
+            out / f"sensitivity_{score}",
+            ylabel=f"mean steps per episode ({what})",
+            title=f"{folder.name}: mean over {sweep.seeds} seeds, 95% confidence intervals",
+        )
+    return written
+
+
 def cmd_plot(args: argparse.Namespace) -> int:
-    results = [load_results(folder) for folder in args.folders]
     out = args.out or args.folders[0] / "figures"
-    written = figures.learning_curves(results, out / "learning_curves", window=args.smooth)
+    sweeps = [f for f in args.folders if (f / "sweep.json").exists()]
+    written = [path for folder in sweeps for path in plot_sweep(folder, out)]
+    results = [load_results(folder) for folder in args.folders if folder not in sweeps]
+    if not results:
+        print("\n".join(str(p) for p in written))
+        return 0
+    written += figures.learning_curves(results, out / "learning_curves", window=args.smooth)
     written += figures.basis_sizes(results, out / "basis_size")
     for result in results:
         exp = result.experiment

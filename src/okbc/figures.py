@@ -154,24 +154,39 @@ def mountain_car_clusters(agent_path: Path, base: Path, resolution: int = 160) -
 
 
 def sensitivity(
-    table: dict[str, dict[str, list[tuple[float, float, float]]]],
+    table: dict[str, dict[str, list[tuple]]],
     base: Path,
     ylabel: str = "mean steps per episode (all episodes)",
+    title: str = "Sensitivity: mean over seeds, 95% confidence intervals",
+    log: bool = True,
 ) -> list[Path]:
-    """One panel per swept setting: ``table[setting][task]`` = [(value, mean, ci)], the paper's
-    default marked."""
-    fig = Figure(figsize=(4.2 * len(table), 3.6), layout="constrained")
+    """One panel per swept setting: ``table[setting][line]`` = [(value, mean, ci)]; a line is a
+    task or a combination of the other swept settings. Non-numeric values are categories."""
+    fig = Figure(figsize=(4.4 * len(table), 3.8), layout="constrained")
     axes = fig.subplots(1, len(table), squeeze=False)[0]
-    for ax, (setting, per_task) in zip(axes, table.items(), strict=True):
-        for task, points in per_task.items():
-            values, means, cis = (np.array(c, dtype=float) for c in zip(*points, strict=True))
+    for ax, (setting, lines) in zip(axes, table.items(), strict=True):
+        values = [v for points in lines.values() for v, _, _ in points]
+        numeric = all(isinstance(v, int | float) and not isinstance(v, bool) for v in values)
+        categories = list(dict.fromkeys(values)) if not numeric else []
+        for label, points in lines.items():
+            points = sorted(points, key=lambda p: p[0] if numeric else categories.index(p[0]))
+            xs = [p[0] if numeric else categories.index(p[0]) for p in points]
             ax.errorbar(
-                values, means, yerr=cis, marker="o", ms=4, capsize=3, label=TASK_TITLES[task]
+                xs,
+                [p[1] for p in points],
+                yerr=[p[2] for p in points],
+                marker="o",
+                ms=4,
+                capsize=3,
+                label=TASK_TITLES.get(label, label),
             )
+        if categories:
+            ax.set_xticks(range(len(categories)), [str(c) for c in categories])
         ax.set_xlabel(setting)
         ax.set_ylabel(ylabel)
-        ax.set_yscale("log")
+        if log:
+            ax.set_yscale("log")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-    fig.suptitle("Kernel clustering: sensitivity (95% confidence intervals over tuning seeds)")
+        ax.legend(fontsize=7)
+    fig.suptitle(title)
     return save(fig, base)

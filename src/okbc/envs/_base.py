@@ -26,8 +26,21 @@ from typing import Any, ClassVar, NamedTuple
 import gymnasium as gym
 import numpy as np
 from gymnasium.envs.classic_control.utils import maybe_parse_reset_bounds
+from numba import njit
 
 VARIANTS = ("gymnasium", "rlglue")
+
+
+@njit(cache=True)
+def observe_float32(state):
+    """The state as Gymnasium observes it: rounded to float32 (returned as float64 values)."""
+    return state.astype(np.float32).astype(np.float64)
+
+
+@njit(cache=True)
+def observe_state(state):
+    """The state itself, as RL-Glue passes it (float64)."""
+    return state.copy()
 
 
 class CompiledTask(NamedTuple):

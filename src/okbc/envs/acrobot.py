@@ -34,7 +34,14 @@ import numpy as np
 from gymnasium import spaces
 from numba import float64, njit, types
 
-from okbc.envs._base import CompiledTask, OkbcEnv, no_reset_options, reset_bounds, rlglue_only
+from okbc.envs._base import (
+    CompiledTask,
+    OkbcEnv,
+    no_reset_options,
+    observe_state,
+    reset_bounds,
+    rlglue_only,
+)
 
 LINK_MASS_1 = 1.0
 LINK_MASS_2 = 1.0
@@ -193,11 +200,6 @@ def observe_gymnasium(state):
     return obs.astype(np.float32).astype(np.float64)
 
 
-@njit(cache=True)
-def observe_rlglue(state):
-    return state.copy()
-
-
 class Acrobot(OkbcEnv):
     """Acrobot as a ``gymnasium.Env``; the module docstring describes the two variants.
 
@@ -231,7 +233,7 @@ class Acrobot(OkbcEnv):
         else:
             self._obs_dtype = np.float64
             high = np.array([pi, pi, MAX_VEL_1, MAX_VEL_2])
-            self.compiled_task = CompiledTask(step_rlglue, observe_rlglue, self.max_steps)
+            self.compiled_task = CompiledTask(step_rlglue, observe_state, self.max_steps)
         self.observation_space = spaces.Box(-high, high, dtype=self._obs_dtype)
 
     def _initial_state(self, options):

@@ -30,7 +30,15 @@ import numpy as np
 from gymnasium import spaces
 from numba import njit
 
-from okbc.envs._base import CompiledTask, OkbcEnv, no_reset_options, reset_bounds, rlglue_only
+from okbc.envs._base import (
+    CompiledTask,
+    OkbcEnv,
+    no_reset_options,
+    observe_float32,
+    observe_state,
+    reset_bounds,
+    rlglue_only,
+)
 
 GRAVITY = 9.8
 MASS_CART = 1.0
@@ -99,16 +107,6 @@ def step_rlglue(state, action):
     return next_state, -1.0 if terminated else 0.0, terminated
 
 
-@njit(cache=True)
-def observe_gymnasium(state):
-    return state.astype(np.float32).astype(np.float64)
-
-
-@njit(cache=True)
-def observe_rlglue(state):
-    return state.copy()
-
-
 class CartPole(OkbcEnv):
     """Cart-Pole as a ``gymnasium.Env``; the module docstring describes the two variants.
 
@@ -152,10 +150,10 @@ class CartPole(OkbcEnv):
         )
         self.observation_space = spaces.Box(-high, high, dtype=self._obs_dtype)
         if gymnasium_variant:
-            step, observe = step_gymnasium, observe_gymnasium
+            step, observe = step_gymnasium, observe_float32
         else:
             step = step_rlglue_paper_reward if reward == "paper" else step_rlglue
-            observe = observe_rlglue
+            observe = observe_state
         self.compiled_task = CompiledTask(step, observe, self.max_steps)
 
     def _initial_state(self, options):

@@ -28,7 +28,15 @@ import numpy as np
 from gymnasium import spaces
 from numba import njit
 
-from okbc.envs._base import CompiledTask, OkbcEnv, no_reset_options, reset_bounds, rlglue_only
+from okbc.envs._base import (
+    CompiledTask,
+    OkbcEnv,
+    no_reset_options,
+    observe_float32,
+    observe_state,
+    reset_bounds,
+    rlglue_only,
+)
 
 MIN_POSITION = -1.2
 MAX_POSITION = 0.6
@@ -63,16 +71,6 @@ def step_rlglue(state, action):
     next_state = _dynamics(state, action)
     terminated = next_state[0] >= GOAL_POSITION
     return next_state, 0.0 if terminated else -1.0, terminated
-
-
-@njit(cache=True)
-def observe_gymnasium(state):
-    return state.astype(np.float32).astype(np.float64)
-
-
-@njit(cache=True)
-def observe_rlglue(state):
-    return state.copy()
 
 
 class MountainCar(OkbcEnv):
@@ -110,7 +108,7 @@ class MountainCar(OkbcEnv):
         )
         self.compiled_task = CompiledTask(
             step_gymnasium if gymnasium_variant else step_rlglue,
-            observe_gymnasium if gymnasium_variant else observe_rlglue,
+            observe_float32 if gymnasium_variant else observe_state,
             self.max_steps,
         )
 

@@ -56,6 +56,11 @@ def setting_owners(task: str, basis: str) -> dict[str, str]:
     return owners
 
 
+def setting_defaults(task: str, basis: str) -> dict[str, Any]:
+    """Every settable name's default (the constructors' defaults)."""
+    return {**_parameters(TASKS[task]), **_parameters(BASES[basis]), **_parameters(SarsaLambda)}
+
+
 @dataclasses.dataclass(frozen=True)
 class Experiment:
     """One task and method, ``runs`` independent runs of ``episodes`` learning episodes."""

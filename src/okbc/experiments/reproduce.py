@@ -229,30 +229,35 @@ def _verdict(
     return verdict, sentence
 
 
-def _claims(results: dict, tasks=TASKS) -> list[str]:
-    lines = []
-    faster = [
-        _verdict(t, results[t.key, "kernel_clustering"], results[t.key, "fourier"], None)
+def _claim(claim: str, results: dict, tasks, last: int | None) -> list[str]:
+    """The claim's overall verdict (supported only where every task supports it), then a line
+    per task."""
+    verdicts = [
+        _verdict(t, results[t.key, "kernel_clustering"], results[t.key, "fourier"], last)
         for t in tasks
     ]
-    overall = "supported" if all(v == "supported" for v, _ in faster) else "not supported"
-    lines.append(
-        f"**Claim 1** — kernel clustering converges faster than O(3) Fourier on all three "
-        f"tasks (area under the learning curve): **{overall}** by these runs.\n"
-    )
-    lines += [f"- {sentence}" for _, sentence in faster]
+    overall = "supported" if all(v == "supported" for v, _ in verdicts) else "not supported"
+    return [f"{claim}: **{overall}** by these runs.\n", *(f"- {line}" for _, line in verdicts), ""]
+
+
+def _claims(results: dict, tasks=TASKS) -> list[str]:
     final_tasks = [t for t in tasks if t.task in ("mountain_car", "acrobot")]
-    better = [
-        _verdict(t, results[t.key, "kernel_clustering"], results[t.key, "fourier"], 10)
-        for t in final_tasks
+    return [
+        *_claim(
+            "**Claim 1** — kernel clustering converges faster than O(3) Fourier on all three "
+            "tasks (area under the learning curve)",
+            results,
+            tasks,
+            None,
+        ),
+        *_claim(
+            "**Claim 2** — it finds better final policies on Mountain Car and Acrobot (mean "
+            "of the last 10 episodes)",
+            results,
+            final_tasks,
+            10,
+        ),
     ]
-    overall = "supported" if all(v == "supported" for v, _ in better) else "not supported"
-    lines.append(
-        f"\n**Claim 2** — it finds better final policies on Mountain Car and Acrobot "
-        f"(mean of the last 10 episodes): **{overall}** by these runs.\n"
-    )
-    lines += [f"- {sentence}" for _, sentence in better]
-    return lines
 
 
 def _results_section(results: dict, figure: str, title: str) -> list[str]:
@@ -278,17 +283,21 @@ def _sensitivity_section(tuning: dict, report_dir: Path) -> list[str]:
     for (task_key, basis, setting, value), result in tuning.items():
         if basis != "kernel_clustering":
             continue
-        x = SWEEPS[setting].index(value) if setting == "covariance" else value
         mean, ci = mean_ci(result.per_run_mean())
         task = next(t for t in TASKS if t.key == task_key).task
-        table.setdefault(setting, {}).setdefault(task, []).append((x, mean, ci))
-    figures.sensitivity(table, report_dir / "figures" / "sensitivity")
+        table.setdefault(setting, {}).setdefault(task, []).append((value, mean, ci))
+    figures.sensitivity(
+        table,
+        report_dir / "figures" / "sensitivity",
+        title="Kernel clustering, one setting at a time (tuning seeds): mean "
+        "over runs, 95% confidence intervals",
+    )
     lines = [
         "## Sensitivity (tuning seeds)\n",
         f"Each point: {TUNING_RUNS} runs on seed {TUNING_SEED} (never reported), one setting "
         "changed from the defaults; y = mean steps per episode over all episodes (Cart-Pole "
-        "with RL-Library's reward: higher is better). covariance: 0 = paper (Eq. 14 as "
-        "printed), 1 = average.\n",
+        "with RL-Library's reward: higher is better). covariance: paper = Eq. 14 as printed, "
+        "average = the running-average form.\n",
         "![sensitivity](figures/sensitivity.png)\n",
         "| task | method | setting | value | mean steps, all episodes (± 95% CI) |",
         "|---|---|---|---|---|",

@@ -92,8 +92,11 @@ def records_csv(run: int, records: dict[str, np.ndarray]) -> str:
     return buffer.getvalue()
 
 
-def execute_run(experiment: dict, run: int, out: str, progress=None) -> int:
-    """Learn one run and write its files; returns its total steps. Runs in a worker process."""
+def learn_run(experiment: dict, run: int, progress=None):
+    """Learn run ``run`` of an experiment; returns (agent, per-episode records).
+
+    ``progress``, if given, receives ``(run, episodes, steps)`` after every chunk of episodes.
+    """
     exp = Experiment.from_dict(experiment)
     agent = exp.build(run)
     chunk = max(1, exp.episodes // CHUNKS)
@@ -105,11 +108,16 @@ def execute_run(experiment: dict, run: int, out: str, progress=None) -> int:
         done += len(records["steps"])
         if progress is not None:
             progress.put((run, len(records["steps"]), int(records["steps"].sum())))
-    merged = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+    return agent, {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+
+def execute_run(experiment: dict, run: int, out: str, progress=None) -> int:
+    """Learn one run and write its files; returns its total steps. Runs in a worker process."""
+    agent, records = learn_run(experiment, run, progress)
     out_dir = Path(out)
     agent.save(agent_file(out_dir, run))
-    atomic_write_text(run_csv(out_dir, run), records_csv(run, merged))
-    return int(merged["steps"].sum())
+    atomic_write_text(run_csv(out_dir, run), records_csv(run, records))
+    return int(records["steps"].sum())
 
 
 def prepare_folder(exp: Experiment, out: Path) -> None:

@@ -1,0 +1,324 @@
+"""Sweeps: a base experiment times a grid (and/or list) of settings times seeds.
+
+Each (setting, seed) is a work unit: one run of the base experiment with that setting. A unit's
+id is a hash of its content (the experiment and the run), so it is the same on every invocation
+and machine. Units run on a local process pool by default, or on an existing Dask cluster
+(``scheduler="tcp://host:port"``, needs ``pip install okbc[dask]``); either way the client writes
+each finished unit to disk at once, atomically, so a sweep that is interrupted (a killed worker,
+client or scheduler) loses at most the units in flight, and running it again completes the rest.
+
+Folder layout::
+
+    OUT/sweep.json        the sweep, okbc's version and source revision
+    OUT/units/<id>.csv    per-episode records of one unit
+    OUT/units/<id>.json   that unit's experiment and run
+    OUT/summary.csv       one row per unit: its swept settings, run, and scores (when all are done)
+
+A sweep file (TOML)::
+
+    seeds = 10                     # units per setting
+    [base]                         # an experiment, as for `okbc run --config`
+    task = "acrobot"
+    basis = "kernel_clustering"
+    episodes = 100
+    [base.settings]
+    max_steps = 5000
+    [grid]                         # every combination of these
+    sigma0 = [0.02, 0.03, 0.05]
+    alpha = [0.05, 0.1]
+    [[points]]                     # and/or settings listed one by one
+    eta = 0.1
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import hashlib
+import io
+import itertools
+import json
+import os
+import sys
+import tomllib
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import okbc
+from okbc._io import atomic_write_text, remove_stale_temporaries
+from okbc.experiments.config import Experiment, setting_defaults
+from okbc.experiments.runner import Progress, learn_run, read_run, records_csv, source_revision
+
+FINAL_EPISODES = 10
+DASK_MISSING = "the Dask backend needs dask.distributed: pip install 'okbc[dask]'"
+
+
+@dataclasses.dataclass(frozen=True)
+class Unit:
+    experiment: Experiment
+    run: int
+
+    @property
+    def content(self) -> dict[str, Any]:
+        return {"experiment": self.experiment.to_dict(), "run": self.run}
+
+    @property
+    def id(self) -> str:
+        canonical = json.dumps(self.content, sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(canonical.encode()).hexdigest()[:16]
+
+
+@dataclasses.dataclass(frozen=True)
+class Sweep:
+    """``base``: experiment fields (task, basis, variant, episodes, seed, label, settings);
+    ``grid``: setting -> values, every combination; ``points``: settings one by one;
+    ``seeds``: units per setting."""
+
+    base: dict[str, Any]
+    grid: dict[str, list] = dataclasses.field(default_factory=dict)
+    points: list[dict[str, Any]] = dataclasses.field(default_factory=list)
+    seeds: int = 10
+
+    def __post_init__(self) -> None:
+        for name, values in self.grid.items():
+            if not isinstance(values, list) or not values:
+                raise ValueError(
+                    f"grid setting {name!r} needs a non-empty list of values, got {values!r}"
+                )
+        if not self.grid and not self.points:
+            raise ValueError("the sweep is empty: give a [grid] of settings and/or [[points]]")
+        if "runs" in self.base:
+            raise ValueError("a sweep's base experiment takes no 'runs': set 'seeds' instead")
+        units = self.units()  # every setting validated by building its experiment
+        ids = [u.id for u in units]
+        duplicates = sorted({i for i in ids if ids.count(i) > 1})
+        if duplicates:
+            unit = next(u for u in units if u.id == duplicates[0])
+            raise ValueError(
+                f"the sweep lists the same setting twice: {unit.experiment.settings}"
+                f" ({len(duplicates)} duplicate units); remove the repeats"
+            )
+
+    @property
+    def swept(self) -> list[str]:
+        """The settings that the sweep varies, in order of first appearance."""
+        names = list(self.grid)
+        for point in self.points:
+            names += [k for k in point if k not in names]
+        return names
+
+    def settings(self) -> list[dict[str, Any]]:
+        combos = (
+            [
+                dict(zip(self.grid, values, strict=True))
+                for values in itertools.product(*self.grid.values())
+            ]
+            if self.grid
+            else []
+        )
+        return combos + [dict(p) for p in self.points]
+
+    def units(self) -> list[Unit]:
+        base_settings = self.base.get("settings", {})
+        units = []
+        for setting in self.settings():
+            fields = {**self.base, "settings": {**base_settings, **setting}, "runs": self.seeds}
+            experiment = Experiment.from_dict(fields)
+            units += [Unit(experiment, run) for run in range(self.seeds)]
+        return units
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Sweep:
+        allowed = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - allowed)
+        if unknown:
+            raise ValueError(f"unknown sweep key {unknown[0]!r}; allowed: {sorted(allowed)}")
+        if "base" not in data:
+            raise ValueError("a sweep needs a [base] experiment (task, basis, episodes, ...)")
+        return cls(**data)
+
+
+def load_sweep(path: str | os.PathLike) -> Sweep:
+    return Sweep.from_dict(tomllib.loads(Path(path).read_text()))
+
+
+def learn_unit(experiment: dict, run: int) -> str:
+    """One unit's records as CSV text; runs in a worker (local or Dask)."""
+    _, records = learn_run(experiment, run)
+    return records_csv(run, records)
+
+
+def unit_csv(out: Path, unit: Unit) -> Path:
+    return out / "units" / f"{unit.id}.csv"
+
+
+def _prepare(sweep: Sweep, out: Path) -> None:
+    config_path = out / "sweep.json"
+    if config_path.exists():
+        stored = json.loads(config_path.read_text()).get("sweep")
+        if stored != json.loads(json.dumps(sweep.to_dict())):
+            raise ValueError(f"{out} holds a different sweep; choose another output folder")
+    else:
+        config = {
+            "sweep": sweep.to_dict(),
+            "okbc_version": okbc.__version__,
+            "source_revision": source_revision(),
+        }
+        atomic_write_text(config_path, json.dumps(config, indent=2) + "\n")
+    (out / "units").mkdir(parents=True, exist_ok=True)
+    remove_stale_temporaries(out / "units")
+
+
+def _save(out: Path, unit: Unit, text: str) -> None:
+    atomic_write_text(out / "units" / f"{unit.id}.json", json.dumps(unit.content, indent=2) + "\n")
+    atomic_write_text(unit_csv(out, unit), text)
+
+
+def run_sweep(
+    sweep: Sweep,
+    out: str | os.PathLike,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    stream=sys.stderr,
+) -> Path:
+    """Run (or finish) ``sweep`` into ``out``; returns the path of summary.csv."""
+    out = Path(out)
+    if scheduler is not None:
+        _import_distributed()  # before any work: a missing extra is a clear error
+    _prepare(sweep, out)
+    units = sweep.units()
+    episodes = units[0].experiment.episodes
+    pending = [u for u in units if read_run(unit_csv(out, u), episodes) is None]
+    progress = Progress("sweep", len(units), len(units) * episodes, stream)
+    progress.update(episodes=(len(units) - len(pending)) * episodes, runs=len(units) - len(pending))
+    if pending and scheduler is not None:
+        _run_on_dask(pending, out, scheduler, progress)
+    elif pending:
+        _run_locally(pending, out, workers, progress)
+    return write_summary(sweep, out)
+
+
+def _finished(out: Path, unit: Unit, text: str, progress: Progress) -> None:
+    _save(out, unit, text)
+    steps = sum(int(row.split(",")[2]) for row in text.splitlines()[1:])
+    progress.update(episodes=unit.experiment.episodes, steps=steps, runs=1)
+
+
+def _run_locally(pending: list[Unit], out: Path, workers: int | None, progress) -> None:
+    workers = min(workers or os.cpu_count() or 1, len(pending))
+    if workers == 1:
+        for unit in pending:
+            _finished(out, unit, learn_unit(unit.experiment.to_dict(), unit.run), progress)
+        return
+    with ProcessPoolExecutor(workers) as pool:
+        futures = {pool.submit(learn_unit, u.experiment.to_dict(), u.run): u for u in pending}
+        while futures:
+            done, _ = wait(futures, return_when=FIRST_COMPLETED)
+            for future in done:
+                _finished(out, futures.pop(future), future.result(), progress)
+
+
+def _import_distributed():
+    try:
+        import distributed
+    except ImportError as exc:
+        raise ImportError(DASK_MISSING) from exc
+    return distributed
+
+
+def _run_on_dask(pending: list[Unit], out: Path, scheduler: str, progress) -> None:
+    distributed = _import_distributed()
+    try:
+        client = distributed.Client(scheduler, timeout="30s")
+    except OSError as exc:
+        raise ConnectionError(f"cannot reach the Dask scheduler at {scheduler} ({exc})") from exc
+    with client:
+        futures = {
+            client.submit(
+                learn_unit, u.experiment.to_dict(), u.run, key=f"okbc-{u.id}", pure=False, retries=2
+            ): u
+            for u in pending
+        }
+        try:
+            for future in distributed.as_completed(futures):
+                _finished(out, futures[future], future.result(), progress)
+        except (OSError, distributed.comm.CommClosedError) as exc:
+            raise ConnectionError(
+                f"lost the Dask scheduler at {scheduler} ({exc}); finished units are saved: run "
+                "the sweep again to complete the rest"
+            ) from exc
+
+
+# ---- what a sweep found ------------------------------------------------------------------------
+
+
+def unit_scores(sweep: Sweep, out: Path) -> list[dict[str, Any]]:
+    """One row per unit: its swept settings, run, the mean steps per episode over all episodes
+    and over the last FINAL_EPISODES, and the final basis size."""
+    rows = []
+    swept = sweep.swept
+    units = sweep.units()
+    defaults = setting_defaults(units[0].experiment.task, units[0].experiment.basis)
+    for unit in units:
+        records = read_run(unit_csv(out, unit), unit.experiment.episodes)
+        if records is None:
+            raise RuntimeError(f"{out}: unit {unit.id} has no complete results; run it again")
+        settings = unit.experiment.settings
+        rows.append(
+            {
+                "unit": unit.id,
+                **{k: settings.get(k, defaults[k]) for k in swept},  # unset: the default
+                "run": unit.run,
+                "mean_steps": float(records["steps"].mean()),
+                "final_steps": float(records["steps"][-FINAL_EPISODES:].mean()),
+                "basis_size": int(records["basis_size"][-1]),
+            }
+        )
+    return rows
+
+
+def write_summary(sweep: Sweep, out: Path) -> Path:
+    rows = unit_scores(sweep, out)
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=list(rows[0]), lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(
+        {k: json.dumps(v) if isinstance(v, list) else v for k, v in r.items()} for r in rows
+    )
+    path = out / "summary.csv"
+    atomic_write_text(path, buffer.getvalue())
+    return path
+
+
+def load_sweep_folder(folder: str | os.PathLike) -> tuple[Sweep, list[dict[str, Any]]]:
+    folder = Path(folder)
+    sweep = Sweep.from_dict(json.loads((folder / "sweep.json").read_text())["sweep"])
+    return sweep, unit_scores(sweep, folder)
+
+
+def sensitivity_table(sweep: Sweep, rows: list[dict], score: str) -> dict[str, dict[str, list]]:
+    """For each swept setting: for each combination of the other swept settings, the points
+    (value, mean over seeds, 95% CI half-width) of ``score``."""
+    from okbc.experiments.results import mean_ci
+
+    table: dict[str, dict[str, list]] = {}
+    for setting in sweep.swept:
+        others = [s for s in sweep.swept if s != setting]
+        groups: dict[tuple, dict] = {}
+        for row in rows:
+            key = tuple((o, json.dumps(row[o])) for o in others)
+            groups.setdefault(key, {}).setdefault(json.dumps(row[setting]), []).append(row[score])
+        lines = {}
+        for key, by_value in groups.items():
+            label = ", ".join(f"{o}={json.loads(v)}" for o, v in key) or "all"
+            lines[label] = [
+                (json.loads(v), *mean_ci(np.array(scores))) for v, scores in by_value.items()
+            ]
+        table[setting] = lines
+    return table

@@ -1,0 +1,195 @@
+"""Sweeps: work units, the local and the Dask backend giving the same numbers, interruptions."""
+
+from __future__ import annotations
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from okbc.cli import main
+from okbc.experiments.sweep import Sweep, load_sweep, run_sweep
+
+distributed = pytest.importorskip("distributed")
+
+BASE = {
+    "task": "acrobot",
+    "basis": "kernel_clustering",
+    "episodes": 4,
+    "settings": {"max_steps": 600},
+}
+SWEEP_TOML = """
+seeds = 2
+[base]
+task = "acrobot"
+basis = "kernel_clustering"
+episodes = 4
+[base.settings]
+max_steps = 600
+[grid]
+sigma0 = [0.04, 0.06]
+eta = [0.05, 0.1]
+"""
+
+
+def small_sweep() -> Sweep:
+    return Sweep(base=BASE, grid={"sigma0": [0.04, 0.06], "eta": [0.05, 0.1]}, seeds=2)
+
+
+def unit_results(folder: Path) -> dict[str, list[tuple]]:
+    """Every unit's records without the timing column, by unit id."""
+    return {
+        path.stem: [
+            tuple(v for k, v in row.items() if k != "seconds")
+            for row in csv.DictReader(path.read_text().splitlines())
+        ]
+        for path in sorted((folder / "units").glob("*.csv"))
+    }
+
+
+@pytest.fixture(scope="module")
+def local_reference(tmp_path_factory) -> dict:
+    out = tmp_path_factory.mktemp("local")
+    run_sweep(small_sweep(), out, workers=1)
+    return unit_results(out)
+
+
+@pytest.fixture()
+def cluster():
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=50
+    ) as cluster:
+        yield cluster
+
+
+def test_units_have_stable_content_ids():
+    first, second = small_sweep().units(), small_sweep().units()
+    assert len(first) == 8
+    assert [u.id for u in first] == [u.id for u in second]
+    assert len({u.id for u in first}) == 8
+    assert small_sweep().swept == ["sigma0", "eta"]
+
+
+def test_local_sweep_writes_units_and_summary(tmp_path, local_reference):
+    run_sweep(small_sweep(), tmp_path, workers=2)
+    assert unit_results(tmp_path) == local_reference
+    summary = list(csv.DictReader((tmp_path / "summary.csv").read_text().splitlines()))
+    assert len(summary) == 8
+    assert set(summary[0]) == {
+        "unit",
+        "sigma0",
+        "eta",
+        "run",
+        "mean_steps",
+        "final_steps",
+        "basis_size",
+    }
+
+
+def test_dask_backend_equals_local_backend(tmp_path, cluster, local_reference):
+    run_sweep(small_sweep(), tmp_path, scheduler=cluster.scheduler_address)
+    assert unit_results(tmp_path) == local_reference
+
+
+def test_killed_worker_loses_nothing(tmp_path, cluster, local_reference):
+    with distributed.Client(cluster.scheduler_address) as client:
+        pids = list(client.run(os.getpid).values())
+    errors = []
+    thread = threading.Thread(
+        target=lambda: _run_catching(errors, small_sweep(), tmp_path, cluster.scheduler_address)
+    )
+    thread.start()
+    while len(list((tmp_path / "units").glob("*.csv"))) < 1 and thread.is_alive():
+        time.sleep(0.05)
+    os.kill(pids[0], signal.SIGKILL)  # its unit in flight is rescheduled on another worker
+    thread.join(timeout=300)
+    assert not errors, errors
+    assert unit_results(tmp_path) == local_reference
+
+
+def _run_catching(errors, sweep, out, scheduler):
+    try:
+        run_sweep(sweep, out, scheduler=scheduler)
+    except Exception as exc:  # reported by the test
+        errors.append(exc)
+
+
+def test_killed_client_resumes_without_redoing_finished_units(tmp_path, cluster, local_reference):
+    config = tmp_path / "sweep.toml"
+    config.write_text(SWEEP_TOML)
+    out = tmp_path / "out"
+    command = [
+        sys.executable,
+        "-m",
+        "okbc.cli",
+        "sweep",
+        str(config),
+        "--out",
+        str(out),
+        "--scheduler",
+        cluster.scheduler_address,
+    ]
+    proc = subprocess.Popen(command, stderr=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
+    deadline = time.monotonic() + 180
+    while len(list(out.glob("units/*.csv"))) < 2 and time.monotonic() < deadline:
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    before = {p.name: p.stat().st_mtime_ns for p in out.glob("units/*.csv")}
+    assert 2 <= len(before) < 8, before
+
+    resumed = subprocess.run(command, capture_output=True, text=True)
+    assert resumed.returncode == 0, resumed.stderr
+    assert all(
+        out.joinpath("units", name).stat().st_mtime_ns == mtime for name, mtime in before.items()
+    )  # nothing finished was redone
+    assert unit_results(out) == local_reference
+
+
+def test_sweep_from_toml_equals_the_same_sweep_in_python(tmp_path):
+    config = tmp_path / "s.toml"
+    config.write_text(SWEEP_TOML)
+    assert [u.id for u in load_sweep(config).units()] == [u.id for u in small_sweep().units()]
+
+
+@pytest.mark.parametrize(
+    ("sweep", "message"),
+    [
+        (dict(base=BASE), "the sweep is empty"),
+        (dict(base=BASE, grid={"sigma0": []}), "grid setting 'sigma0' needs a non-empty list"),
+        (dict(base=BASE, grid={"sigmaO": [0.1]}), "unknown setting 'sigmaO'"),
+        (dict(base=BASE, grid={"k_min": [1.5]}), r"k_min must be in \(0, 1\]"),
+        (
+            dict(base=BASE, grid={"eta": [0.1]}, points=[{"eta": 0.1}]),
+            "the sweep lists the same setting twice",
+        ),
+        (dict(base={**BASE, "runs": 3}, grid={"eta": [0.1]}), "takes no 'runs'"),
+        (dict(grid={"eta": [0.1]}), r"needs a \[base\] experiment"),
+    ],
+)
+def test_bad_sweeps_are_refused(sweep, message):
+    with pytest.raises(ValueError, match=message):
+        Sweep.from_dict(sweep)
+
+
+def test_cli_refuses_a_bad_sweep_file_before_any_work(tmp_path, capsys):
+    config = tmp_path / "bad.toml"
+    config.write_text(SWEEP_TOML.replace("eta = [0.05, 0.1]", "eta = [0.05, 0.05]"))
+    with pytest.raises(SystemExit) as exit_info:
+        main(["sweep", str(config), "--out", str(tmp_path / "out")])
+    assert exit_info.value.code == 2
+    assert "the sweep lists the same setting twice" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+def test_missing_dask_is_a_clear_error(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "distributed", None)
+    with pytest.raises(ImportError, match=r"pip install 'okbc\[dask\]'"):
+        run_sweep(small_sweep(), tmp_path / "out", scheduler="tcp://127.0.0.1:1")
+    assert not (tmp_path / "out").exists()

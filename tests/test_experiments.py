@@ -310,3 +310,31 @@ def test_make_reproduce_default_end_to_end(tmp_path):
     assert "**Claim 1**" in report and "**Claim 2**" in report
     assert (tmp_path / "figures" / "figure1.png").exists()
     assert load_results(tmp_path / "paper" / "acrobot" / "fourier").steps.shape == (10, 150)
+
+
+def test_a_diverging_run_is_recorded_not_fatal(tmp_path):
+    exp = Experiment(
+        task="acrobot",
+        basis="fourier",
+        episodes=6,
+        runs=2,
+        seed=0,
+        settings={"alpha": 50.0, "max_steps": 300},
+    )
+    records = run_experiment(exp, tmp_path, workers=1)
+    assert np.isnan(records["steps"]).all(axis=1).all()  # diverged in episode 0: nothing played
+    result = load_results(tmp_path)
+    assert result.diverged_runs == 2
+    text = (tmp_path / "runs" / "run-0000.csv").read_text()
+    assert text.splitlines()[1].split(",")[2] == "nan"
+
+
+def test_statistics_leave_diverged_runs_out():
+    from okbc.experiments.results import difference_ci, mean_ci
+
+    mean, ci = mean_ci(np.array([[1.0, 2.0], [3.0, np.nan], [5.0, 4.0]]))
+    np.testing.assert_allclose(mean, [3.0, 3.0])
+    assert ci[0] == pytest.approx(4.303 * 2.0 / np.sqrt(3))
+    assert ci[1] == pytest.approx(12.706 * np.sqrt(2.0) / np.sqrt(2))
+    diff, _ = difference_ci(np.array([1.0, 3.0, np.nan]), np.array([0.0, 2.0]))
+    assert diff == pytest.approx(1.0)

@@ -193,3 +193,15 @@ def test_missing_dask_is_a_clear_error(tmp_path, monkeypatch):
     with pytest.raises(ImportError, match=r"pip install 'okbc\[dask\]'"):
         run_sweep(small_sweep(), tmp_path / "out", scheduler="tcp://127.0.0.1:1")
     assert not (tmp_path / "out").exists()
+
+
+def test_diverging_units_are_kept_as_results(tmp_path):
+    sweep = Sweep(
+        base={"task": "acrobot", "basis": "fourier", "episodes": 3, "settings": {"max_steps": 300}},
+        grid={"alpha": [0.001, 50.0]},
+        seeds=1,
+    )
+    summary = list(csv.DictReader(run_sweep(sweep, tmp_path, workers=1).read_text().splitlines()))
+    by_alpha = {row["alpha"]: row for row in summary}
+    assert by_alpha["50.0"]["mean_steps"] == "nan"
+    assert float(by_alpha["0.001"]["mean_steps"]) > 0

@@ -162,9 +162,13 @@ def sensitivity(
 ) -> list[Path]:
     """One panel per swept setting: ``table[setting][line]`` = [(value, mean, ci)]; a line is a
     task or a combination of the other swept settings. Non-numeric values are categories."""
-    fig = Figure(figsize=(4.4 * len(table), 3.8), layout="constrained")
-    axes = fig.subplots(1, len(table), squeeze=False)[0]
-    for ax, (setting, lines) in zip(axes, table.items(), strict=True):
+    cols = min(len(table), 3)
+    rows = -(-len(table) // cols)
+    fig = Figure(figsize=(4.6 * cols, 3.8 * rows), layout="constrained")
+    axes = fig.subplots(rows, cols, squeeze=False).ravel()
+    for ax in axes[len(table) :]:
+        ax.set_visible(False)
+    for ax, (setting, lines) in zip(axes, table.items(), strict=False):
         values = [v for points in lines.values() for v, _, _ in points]
         numeric = all(isinstance(v, int | float) and not isinstance(v, bool) for v in values)
         categories = list(dict.fromkeys(values)) if not numeric else []

@@ -142,9 +142,9 @@ class SarsaLambda:
             lam=self.lam,
             epsilon=self.epsilon,
             replacing=self.traces == "replacing",
-            new_weight=K.NEW_WEIGHT_CODES[getattr(b, "new_weight", "zero")],
-            new_weight_scale=float(getattr(b, "new_weight_scale", 0.0)),
-            cluster_first=getattr(b, "update_order", "cluster_first") == "cluster_first",
+            new_weight=K.NEW_WEIGHT_CODES[b.new_weight],
+            new_weight_scale=b.new_weight_scale,
+            cluster_first=b.update_order == "cluster_first",
         )
 
     # -- learning ------------------------------------------------------------------------------

@@ -36,6 +36,12 @@ class Basis:
 
     #: step size used when the agent is given ``alpha=None``
     default_alpha: ClassVar[float]
+    #: how the agent initialises the weight of a feature the basis creates ("zero", "random"
+    #: with half-width ``new_weight_scale``, or "q"), and whether the basis learns from a visit
+    #: before the TD update ("cluster_first") or after it ("td_first"); a fixed basis keeps these
+    new_weight = "zero"
+    new_weight_scale = 0.0
+    update_order = "cluster_first"
     kernels: ClassVar[tuple[Any, Any, Any, Any]]  # (features, refresh, observe, grow)
 
     def __init__(self, state_bounds=None) -> None:

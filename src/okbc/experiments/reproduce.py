@@ -199,9 +199,15 @@ def _fmt(mean: float, ci: float) -> str:
 def _row(result: Results) -> str:
     all_mean, all_ci = mean_ci(result.per_run_mean())
     last_mean, last_ci = mean_ci(result.per_run_mean(last=10))
-    size = result.records["basis_size"][:, -1].mean()
+    size, _ = mean_ci(result.records["basis_size"][:, -1])
+    label = result.experiment.label
+    if result.diverged_runs:
+        label += (
+            f" — {result.diverged_runs} of {result.steps.shape[0]} runs diverged, "
+            "left out of the means"
+        )
     return (
-        f"| {result.experiment.label} | {_fmt(all_mean, all_ci)} | {_fmt(last_mean, last_ci)} "
+        f"| {label} | {_fmt(all_mean, all_ci)} | {_fmt(last_mean, last_ci)} "
         f"| {size:,.0f} | {result.wall_seconds:,.0f} |"
     )
 
@@ -212,6 +218,7 @@ def _verdict(
     """(verdict, sentence) for 'clustering is better than Fourier' on this task."""
     a, b = clustering.per_run_mean(last=last), fourier.per_run_mean(last=last)
     diff, ci = difference_ci(a, b)
+    a, b = a[np.isfinite(a)], b[np.isfinite(b)]  # diverged runs are left out
     sign = -1.0 if task.higher_is_better else 1.0  # negative signed difference: clustering better
     lo, hi = sorted((sign * (diff - ci), sign * (diff + ci)))
     if hi < 0:
@@ -284,8 +291,9 @@ def _sensitivity_section(tuning: dict, report_dir: Path) -> list[str]:
         if basis != "kernel_clustering":
             continue
         mean, ci = mean_ci(result.per_run_mean())
-        task = next(t for t in TASKS if t.key == task_key).task
-        table.setdefault(setting, {}).setdefault(task, []).append((value, mean, ci))
+        task = next(t for t in TASKS if t.key == task_key)
+        line = f"{figures.TASK_TITLES[task.task]} ({task.better} is better)"
+        table.setdefault(setting, {}).setdefault(line, []).append((value, mean, ci))
     figures.sensitivity(
         table,
         report_dir / "figures" / "sensitivity",
@@ -308,6 +316,10 @@ def _sensitivity_section(tuning: dict, report_dir: Path) -> list[str]:
     return [*lines, ""]
 
 
+def _learning_minutes(*groups: dict) -> float:
+    return sum(r.wall_seconds for group in groups for r in group.values()) / 60
+
+
 def write_report(
     report_dir: Path, results: dict, tuning: dict, tuned: dict, seconds: float, full: bool
 ) -> Path:
@@ -324,8 +336,10 @@ def write_report(
         "# Reproducing Tziortziotis & Blekas (2012), Figure 1\n",
         f"Written by `okbc reproduce{' --full' if full else ''}` on "
         f"{datetime.now(UTC):%Y-%m-%d %H:%M} UTC: okbc {okbc.__version__}, revision "
-        f"`{source_revision()}`, Python {platform.python_version()}, {os.cpu_count()} cores; "
-        f"{seconds / 60:.1f} minutes (including what earlier, interrupted runs had finished).\n",
+        f"`{source_revision()}`, Python {platform.python_version()}, {os.cpu_count()} cores. "
+        f"Learning time summed over all runs: {_learning_minutes(results, tuning, tuned):.0f} "
+        f"minutes (runs in parallel over the cores; this invocation: {seconds / 60:.1f} "
+        "minutes, runs finished by an earlier, interrupted invocation are kept).\n",
         "## Setup\n",
         "The paper's Section 4: the RL-Glue (RL-Library) variants of its three tasks, fixed "
         "starts, no time limit but okbc's cap of 10,000 steps per episode; SARSA(λ) with "

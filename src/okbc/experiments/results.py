@@ -54,19 +54,27 @@ def t95(df: int) -> float:
 
 
 def mean_ci(values: np.ndarray, axis: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """Mean over ``axis`` and the half-width of its 95% confidence interval (Student t)."""
+    """Mean over ``axis`` and the half-width of its 95% confidence interval (Student t).
+
+    Non-finite values (a diverged run's missing episodes) are left out, so n may vary along
+    the other axis; with fewer than two values the half-width is nan.
+    """
     values = np.asarray(values, dtype=float)
-    n = values.shape[axis]
-    mean = values.mean(axis=axis)
-    if n < 2:
-        return mean, np.full_like(mean, np.nan)
-    sem = values.std(axis=axis, ddof=1) / np.sqrt(n)
-    return mean, t95(n - 1) * sem
+    finite = np.isfinite(values)
+    n = finite.sum(axis=axis)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = np.where(finite, values, 0.0).sum(axis=axis) / n
+        deviations = np.where(finite, values - np.expand_dims(mean, axis), 0.0)
+        variance = (deviations**2).sum(axis=axis) / (n - 1)
+        half = np.vectorize(t95, otypes=[float])(n - 1) * np.sqrt(variance / n)
+    return mean, half
 
 
 def difference_ci(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
-    """mean(a) - mean(b) and the half-width of its 95% interval (Welch)."""
+    """mean(a) - mean(b) and the half-width of its 95% interval (Welch); non-finite values
+    (diverged runs) are left out."""
     a, b = np.asarray(a, float), np.asarray(b, float)
+    a, b = a[np.isfinite(a)], b[np.isfinite(b)]
     va, vb = a.var(ddof=1) / len(a), b.var(ddof=1) / len(b)
     se = np.sqrt(va + vb)
     if se == 0:
@@ -109,6 +117,11 @@ class Results:
         if last is not None:
             values = values[:, -last:]
         return values.mean(axis=1)
+
+    @property
+    def diverged_runs(self) -> int:
+        """Runs whose TD error diverged (their remaining episodes are nan)."""
+        return int(np.isnan(self.steps).any(axis=1).sum())
 
     @property
     def wall_seconds(self) -> float:

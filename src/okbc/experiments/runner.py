@@ -7,6 +7,10 @@ Folder layout::
     OUT/runs/run-0003.agent.npz  the agent at the end of run 3 (SarsaLambda.load reads it)
     OUT/episodes.csv             all runs' records, written when every run has ended
 
+A run whose TD error diverges (:class:`okbc.agents.DivergenceError`) is a result, not a crash:
+its CSV keeps the episodes it completed, and the rest have ``nan`` steps, return and basis
+size; statistics count it as diverged and leave it out (see :mod:`okbc.experiments.results`).
+
 Every file is written to a temporary name and renamed. Running the same experiment into the
 same folder again skips the runs that have their CSV and completes the rest; each run depends
 only on its own seed, so the results equal those of an uninterrupted run.
@@ -31,6 +35,7 @@ import numpy as np
 
 import okbc
 from okbc._io import atomic_write_text, remove_stale_temporaries
+from okbc.agents import DivergenceError
 from okbc.experiments.config import Experiment
 
 COLUMNS = ("run", "episode", "steps", "return", "basis_size", "seconds")
@@ -38,7 +43,7 @@ CHUNKS = 20  # progress reports per run
 
 
 def source_revision() -> str:
-    """The git commit okbc runs from (with ``-dirty`` for local changes), or ``"unknown"``."""
+    """The git commit okbc runs from (``-dirty`` if its source differs from it), or "unknown"."""
     root = Path(__file__).resolve().parents[3]
 
     def git(*args: str) -> str:
@@ -49,7 +54,7 @@ def source_revision() -> str:
 
     try:
         commit = git("rev-parse", "HEAD")
-        dirty = git("status", "--porcelain", "--untracked-files=no")
+        dirty = git("status", "--porcelain", "--untracked-files=no", "--", "src")
     except (OSError, subprocess.SubprocessError):
         return "unknown"
     return commit + ("-dirty" if dirty.strip() else "")
@@ -74,6 +79,10 @@ def read_run(path: Path, episodes: int) -> dict[str, np.ndarray] | None:
         return None
 
 
+def _count(value: float) -> str:
+    return "nan" if np.isnan(value) else str(int(value))
+
+
 def records_csv(run: int, records: dict[str, np.ndarray]) -> str:
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
@@ -83,9 +92,9 @@ def records_csv(run: int, records: dict[str, np.ndarray]) -> str:
             [
                 run,
                 int(records["episode"][i]),
-                int(records["steps"][i]),
+                _count(records["steps"][i]),
                 repr(float(records["return"][i])),
-                int(records["basis_size"][i]),
+                _count(records["basis_size"][i]),
                 f"{records['seconds'][i]:.6f}",
             ]
         )
@@ -95,20 +104,39 @@ def records_csv(run: int, records: dict[str, np.ndarray]) -> str:
 def learn_run(experiment: dict, run: int, progress=None):
     """Learn run ``run`` of an experiment; returns (agent, per-episode records).
 
-    ``progress``, if given, receives ``(run, episodes, steps)`` after every chunk of episodes.
+    ``progress``, if given, receives ``(run, episodes, steps)`` every few episodes. A run that
+    diverges stops there; its remaining episodes get ``nan`` records.
     """
     exp = Experiment.from_dict(experiment)
     agent = exp.build(run)
-    chunk = max(1, exp.episodes // CHUNKS)
-    parts = []
-    done = 0
-    while done < exp.episodes:
-        records = agent.learn(episodes=min(chunk, exp.episodes - done))
+    every = max(1, exp.episodes // CHUNKS)
+    parts, unreported = [], []
+    for episode in range(exp.episodes):
+        try:
+            records = agent.learn(episodes=1)
+        except DivergenceError:
+            break
         parts.append(records)
-        done += len(records["steps"])
+        unreported.append(int(records["steps"][0]))
+        if progress is not None and (len(unreported) == every or episode == exp.episodes - 1):
+            progress.put((run, len(unreported), sum(unreported)))
+            unreported = []
+    names = ("episode", "steps", "return", "basis_size", "seconds")
+    merged = {k: np.concatenate([p[k] for p in parts]) if parts else np.zeros(0) for k in names}
+    missing = exp.episodes - len(parts)
+    if missing:
+        merged = _pad_diverged(merged, missing)
         if progress is not None:
-            progress.put((run, len(records["steps"]), int(records["steps"].sum())))
-    return agent, {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+            progress.put((run, missing + len(unreported), sum(unreported)))
+    return agent, merged
+
+
+def _pad_diverged(records: dict[str, np.ndarray], missing: int) -> dict[str, np.ndarray]:
+    start = len(records["steps"])
+    pad = {"episode": np.arange(start, start + missing), "seconds": np.zeros(missing)}
+    return {
+        k: np.concatenate([v, pad.get(k, np.full(missing, np.nan))]) for k, v in records.items()
+    }
 
 
 def execute_run(experiment: dict, run: int, out: str, progress=None) -> int:
@@ -117,7 +145,7 @@ def execute_run(experiment: dict, run: int, out: str, progress=None) -> int:
     out_dir = Path(out)
     agent.save(agent_file(out_dir, run))
     atomic_write_text(run_csv(out_dir, run), records_csv(run, records))
-    return int(records["steps"].sum())
+    return int(np.nansum(records["steps"]))
 
 
 def prepare_folder(exp: Experiment, out: Path) -> None:

@@ -206,7 +206,7 @@ def run_sweep(
 
 def _finished(out: Path, unit: Unit, text: str, progress: Progress) -> None:
     _save(out, unit, text)
-    steps = sum(int(row.split(",")[2]) for row in text.splitlines()[1:])
+    steps = int(np.nansum([float(row.split(",")[2]) for row in text.splitlines()[1:]]))
     progress.update(episodes=unit.experiment.episodes, steps=steps, runs=1)
 
 
@@ -260,7 +260,7 @@ def _run_on_dask(pending: list[Unit], out: Path, scheduler: str, progress) -> No
 
 def unit_scores(sweep: Sweep, out: Path) -> list[dict[str, Any]]:
     """One row per unit: its swept settings, run, the mean steps per episode over all episodes
-    and over the last FINAL_EPISODES, and the final basis size."""
+    and over the last FINAL_EPISODES, and the final basis size (nan where the run diverged)."""
     rows = []
     swept = sweep.swept
     units = sweep.units()
@@ -277,7 +277,7 @@ def unit_scores(sweep: Sweep, out: Path) -> list[dict[str, Any]]:
                 "run": unit.run,
                 "mean_steps": float(records["steps"].mean()),
                 "final_steps": float(records["steps"][-FINAL_EPISODES:].mean()),
-                "basis_size": int(records["basis_size"][-1]),
+                "basis_size": float(records["basis_size"][-1]),  # nan: the run diverged
             }
         )
     return rows

@@ -3,8 +3,9 @@ LocalCluster, side by side in one run; the scaling ratio, and the Dask path's ov
 
     python benchmarks/sweep.py [--seeds N]
 
-Each backend starts from a warm compile cache (one unit is run first, untimed), but its worker
-processes compile the specialized kernels on their first unit, as in real use.
+Every backend is warmed first (untimed units), so that no timing includes numba compiling the
+kernels: local workers are forked from this warmed process, and the Dask workers each run warm-up
+unit before the timed sweep.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from pathlib import Path
 
 import distributed
 
-from okbc.experiments.sweep import Sweep, run_sweep
+from okbc.experiments.sweep import Sweep, learn_unit, run_sweep
 
 
 def fixed_sweep(seeds: int) -> Sweep:
@@ -46,12 +47,16 @@ def main() -> None:
     args = parser.parse_args()
     sweep = fixed_sweep(args.seeds)
     units = len(sweep.units())
-    timed(Sweep(base=sweep.base, points=[{"eta": 0.07}], seeds=1), workers=1)  # warm the cache
+    warm_up = Sweep(base=sweep.base, points=[{"eta": 0.07}], seeds=4)
+    timed(warm_up, workers=1)
     one = timed(sweep, workers=1)
     two = timed(sweep, workers=2)
     with distributed.LocalCluster(
         n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=50
     ) as cluster:
+        with distributed.Client(cluster) as client:  # one warm-up unit on every worker
+            unit = warm_up.units()[0]
+            client.run(learn_unit, unit.experiment.to_dict(), unit.run)
         dask = timed(sweep, scheduler=cluster.scheduler_address)
     print(f"fixed sweep: {units} units (Mountain Car, kernel clustering, 20 episodes each)\n")
     print(f"{'backend':<28}{'seconds':>9}{'units/s':>9}")

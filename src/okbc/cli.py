@@ -202,9 +202,16 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def parameter_docs(cls) -> dict[str, str]:
-    """name -> first sentence of its description, from a numpydoc "Parameters" section."""
+    """name -> first sentence of its description, from the numpydoc "Parameters" sections of
+    the class and its bases."""
     docs, name = {}, None
-    for line in inspect.getdoc(cls).splitlines():
+    lines = [
+        line
+        for c in reversed(cls.__mro__)
+        for line in (inspect.getdoc(c) or "").splitlines()
+        if c.__module__.startswith("okbc")
+    ]
+    for line in lines:
         match = re.match(r"^(\w+) : ", line)
         if match:
             name = match.group(1)

@@ -97,6 +97,17 @@ class OkbcEnv(gym.Env):
 
     Subclasses set ``action_space``, ``observation_space`` and ``compiled_task`` in ``__init__``
     and implement ``_initial_state``; stepping, the step cap and action checks live here.
+
+    Parameters
+    ----------
+    variant : {"gymnasium", "rlglue"}, default "gymnasium"
+        Gymnasium's task exactly, or the RL-Library task the paper ran.
+    random_start : bool, default False
+        ``variant="rlglue"`` only: RL-Library's random start instead of its fixed one.
+    max_steps : int > 0 or None, default None
+        Truncate an episode after this many steps (``None``: never).
+    render_mode : None
+        okbc's tasks do not render.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
@@ -104,8 +115,12 @@ class OkbcEnv(gym.Env):
     compiled_task: CompiledTask
     _obs_dtype: type
 
-    def __init__(self, variant: str, max_steps: int | None, render_mode: str | None) -> None:
+    def __init__(
+        self, variant: str, random_start: bool, max_steps: int | None, render_mode: str | None
+    ) -> None:
         self.variant = check_variant(variant)
+        rlglue_only(self.variant, random_start=random_start)
+        self.random_start = bool(random_start)
         self.max_steps = check_max_steps(max_steps)
         if render_mode is not None:
             raise ValueError(

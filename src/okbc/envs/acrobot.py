@@ -40,7 +40,6 @@ from okbc.envs._base import (
     no_reset_options,
     observe_state,
     reset_bounds,
-    rlglue_only,
 )
 
 LINK_MASS_1 = 1.0
@@ -201,19 +200,7 @@ def observe_gymnasium(state):
 
 
 class Acrobot(OkbcEnv):
-    """Acrobot as a ``gymnasium.Env``; the module docstring describes the two variants.
-
-    Parameters
-    ----------
-    variant : {"gymnasium", "rlglue"}, default "gymnasium"
-        Gymnasium's task exactly, or the RL-Library task the paper ran.
-    random_start : bool, default False
-        ``variant="rlglue"`` only: RL-Library's random start instead of its fixed one.
-    max_steps : int > 0 or None, default None
-        Truncate an episode after this many steps (``None``: never).
-    render_mode : None
-        okbc's tasks do not render.
-    """
+    """Acrobot as a ``gymnasium.Env``; the module docstring describes the two variants."""
 
     def __init__(
         self,
@@ -222,9 +209,7 @@ class Acrobot(OkbcEnv):
         max_steps: int | None = None,
         render_mode: str | None = None,
     ) -> None:
-        super().__init__(variant, max_steps, render_mode)
-        rlglue_only(self.variant, random_start=random_start)
-        self.random_start = bool(random_start)
+        super().__init__(variant, random_start, max_steps, render_mode)
         self.action_space = spaces.Discrete(3)
         if self.variant == "gymnasium":
             self._obs_dtype = np.float32

@@ -110,19 +110,11 @@ def step_rlglue(state, action):
 class CartPole(OkbcEnv):
     """Cart-Pole as a ``gymnasium.Env``; the module docstring describes the two variants.
 
-    Parameters
+    Parameters (beyond :class:`~okbc.envs._base.OkbcEnv`'s)
     ----------
-    variant : {"gymnasium", "rlglue"}, default "gymnasium"
-        Gymnasium's task exactly, or the RL-Library task the paper ran.
-    random_start : bool, default False
-        ``variant="rlglue"`` only: RL-Library's random start instead of its fixed one.
     reward : {"paper", "rlglue"} or None, default None
         ``variant="rlglue"`` only: +1 per step as the paper states (``None`` means
         ``"paper"``), or RL-Library's 0 per step and -1 on failure.
-    max_steps : int > 0 or None, default None
-        Truncate an episode after this many steps (``None``: never).
-    render_mode : None
-        okbc's tasks do not render.
     """
 
     def __init__(
@@ -133,13 +125,12 @@ class CartPole(OkbcEnv):
         max_steps: int | None = None,
         render_mode: str | None = None,
     ) -> None:
-        super().__init__(variant, max_steps, render_mode)
-        rlglue_only(self.variant, random_start=random_start, reward=reward)
+        super().__init__(variant, random_start, max_steps, render_mode)
+        rlglue_only(self.variant, reward=reward)
         if self.variant == "rlglue":
             reward = "paper" if reward is None else reward
             if reward not in REWARDS:
                 raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
-        self.random_start = bool(random_start)
         self.reward = reward
         self.action_space = spaces.Discrete(2)
         gymnasium_variant = self.variant == "gymnasium"

@@ -35,7 +35,6 @@ from okbc.envs._base import (
     observe_float32,
     observe_state,
     reset_bounds,
-    rlglue_only,
 )
 
 MIN_POSITION = -1.2
@@ -74,19 +73,7 @@ def step_rlglue(state, action):
 
 
 class MountainCar(OkbcEnv):
-    """Mountain Car as a ``gymnasium.Env``; the module docstring describes the two variants.
-
-    Parameters
-    ----------
-    variant : {"gymnasium", "rlglue"}, default "gymnasium"
-        Gymnasium's task exactly, or the RL-Library task the paper ran.
-    random_start : bool, default False
-        ``variant="rlglue"`` only: RL-Library's random start instead of its fixed one.
-    max_steps : int > 0 or None, default None
-        Truncate an episode after this many steps (``None``: never).
-    render_mode : None
-        okbc's tasks do not render.
-    """
+    """Mountain Car as a ``gymnasium.Env``; the module docstring describes the two variants."""
 
     def __init__(
         self,
@@ -95,9 +82,7 @@ class MountainCar(OkbcEnv):
         max_steps: int | None = None,
         render_mode: str | None = None,
     ) -> None:
-        super().__init__(variant, max_steps, render_mode)
-        rlglue_only(self.variant, random_start=random_start)
-        self.random_start = bool(random_start)
+        super().__init__(variant, random_start, max_steps, render_mode)
         self.action_space = spaces.Discrete(3)
         gymnasium_variant = self.variant == "gymnasium"
         self._obs_dtype = np.float32 if gymnasium_variant else np.float64

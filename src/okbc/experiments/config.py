@@ -19,7 +19,7 @@ import numpy as np
 from okbc.agents import SarsaLambda
 from okbc.bases import BASES
 from okbc.envs import TASKS, VARIANTS
-from okbc.validation import check_choice, check_int
+from okbc.validation import check_choice, check_int, check_keys
 
 # Gymnasium ids of each task variant; the RL-Glue ones carry okbc's step cap, not a TimeLimit.
 ENV_IDS = {
@@ -121,10 +121,7 @@ class Experiment:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Experiment:
-        fields = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - fields)
-        if unknown:
-            raise ValueError(f"unknown experiment field {unknown[0]!r}; allowed: {sorted(fields)}")
+        check_keys("experiment field", data, {f.name for f in dataclasses.fields(cls)})
         return cls(**data)
 
 

@@ -148,30 +148,34 @@ def execute_run(experiment: dict, run: int, out: str, progress=None) -> int:
     return int(np.nansum(records["steps"]))
 
 
-def prepare_folder(exp: Experiment, out: Path) -> None:
-    """Create ``out`` with its config.json, or check that it holds this same experiment."""
-    config_path = out / "config.json"
-    if config_path.exists():
+def claim_folder(out: Path, kind: str, content: dict, data: str) -> None:
+    """Make ``out`` hold this ``kind`` ("experiment" or "sweep") of ``content``: write
+    ``out/<kind>.json``, or check that the one there holds the same content, so that a re-run
+    resumes it and a different one is refused. Creates ``out/<data>`` and clears temporaries
+    that a crash left."""
+    path = out / ("config.json" if kind == "experiment" else f"{kind}.json")
+    content = json.loads(json.dumps(content))  # as it reads back
+    if path.exists():
         try:
-            stored = json.loads(config_path.read_text())["experiment"]
+            stored = json.loads(path.read_text())[kind]
         except (json.JSONDecodeError, KeyError) as exc:
-            raise ValueError(f"{config_path} is not an okbc experiment config ({exc})") from exc
-        if stored != exp.to_dict():
-            changed = sorted(k for k in exp.to_dict() if stored.get(k) != exp.to_dict()[k])
+            raise ValueError(f"{path} is not an okbc {kind} file ({exc})") from exc
+        if stored != content:
+            changed = sorted(k for k in content if stored.get(k) != content[k])
             raise ValueError(
-                f"{out} holds a different experiment (differs in {', '.join(changed)}); "
+                f"{out} holds a different {kind} (differs in {', '.join(changed)}); "
                 "choose another output folder or delete this one"
             )
     else:
-        config = {
-            "experiment": exp.to_dict(),
+        record = {
+            kind: content,
             "okbc_version": okbc.__version__,
             "source_revision": source_revision(),
         }
-        atomic_write_text(config_path, json.dumps(config, indent=2) + "\n")
-    (out / "runs").mkdir(parents=True, exist_ok=True)
+        atomic_write_text(path, json.dumps(record, indent=2) + "\n")
+    (out / data).mkdir(parents=True, exist_ok=True)
     remove_stale_temporaries(out)
-    remove_stale_temporaries(out / "runs")
+    remove_stale_temporaries(out / data)
 
 
 @dataclass
@@ -247,7 +251,7 @@ def run_experiments(
     everything in this process. Returns each experiment's records, in order.
     """
     for exp, out in jobs:
-        prepare_folder(exp, Path(out))
+        claim_folder(Path(out), "experiment", exp.to_dict(), "runs")
     pending = [
         (exp, Path(out), run)
         for exp, out in jobs

@@ -47,10 +47,10 @@ from typing import Any
 
 import numpy as np
 
-import okbc
-from okbc._io import atomic_write_text, remove_stale_temporaries
+from okbc._io import atomic_write_text
 from okbc.experiments.config import Experiment, setting_defaults
-from okbc.experiments.runner import Progress, learn_run, read_run, records_csv, source_revision
+from okbc.experiments.runner import Progress, claim_folder, learn_run, read_run, records_csv
+from okbc.validation import check_keys
 
 FINAL_EPISODES = 10
 DASK_MISSING = "the Dask backend needs dask.distributed: pip install 'okbc[dask]'"
@@ -135,10 +135,7 @@ class Sweep:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Sweep:
-        allowed = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(data) - allowed)
-        if unknown:
-            raise ValueError(f"unknown sweep key {unknown[0]!r}; allowed: {sorted(allowed)}")
+        check_keys("sweep key", data, {f.name for f in dataclasses.fields(cls)})
         if "base" not in data:
             raise ValueError("a sweep needs a [base] experiment (task, basis, episodes, ...)")
         return cls(**data)
@@ -158,23 +155,6 @@ def unit_csv(out: Path, unit: Unit) -> Path:
     return out / "units" / f"{unit.id}.csv"
 
 
-def _prepare(sweep: Sweep, out: Path) -> None:
-    config_path = out / "sweep.json"
-    if config_path.exists():
-        stored = json.loads(config_path.read_text()).get("sweep")
-        if stored != json.loads(json.dumps(sweep.to_dict())):
-            raise ValueError(f"{out} holds a different sweep; choose another output folder")
-    else:
-        config = {
-            "sweep": sweep.to_dict(),
-            "okbc_version": okbc.__version__,
-            "source_revision": source_revision(),
-        }
-        atomic_write_text(config_path, json.dumps(config, indent=2) + "\n")
-    (out / "units").mkdir(parents=True, exist_ok=True)
-    remove_stale_temporaries(out / "units")
-
-
 def _save(out: Path, unit: Unit, text: str) -> None:
     atomic_write_text(out / "units" / f"{unit.id}.json", json.dumps(unit.content, indent=2) + "\n")
     atomic_write_text(unit_csv(out, unit), text)
@@ -191,7 +171,7 @@ def run_sweep(
     out = Path(out)
     if scheduler is not None:
         _import_distributed()  # before any work: a missing extra is a clear error
-    _prepare(sweep, out)
+    claim_folder(out, "sweep", sweep.to_dict(), "units")
     units = sweep.units()
     episodes = units[0].experiment.episodes
     pending = [u for u in units if read_run(unit_csv(out, u), episodes) is None]

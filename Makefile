@@ -20,7 +20,7 @@ test: $(VENV)/.installed-test
 reproduce: $(VENV)/.installed-test
 	$(BIN)/okbc reproduce
 
-# The full study (sensitivity, tuned settings) behind docs/results/REPORT.md; about an hour.
+# The full study (sensitivity, tuned settings) behind docs/results/REPORT.md: about 10 minutes on 2 cores.
 results: $(VENV)/.installed-test
 	$(BIN)/okbc reproduce --full --out results/full --report docs/results
 

@@ -297,7 +297,11 @@ class SarsaLambda:
         return q
 
     def predict(self, obs, deterministic: bool = True):
-        """The greedy action for ``obs`` (first of equals), as ``(action, None)`` like SB3."""
+        """The greedy action for ``obs`` (the first of equals), as ``(action, None)``.
+
+        Stable-Baselines3's signature; the learned policy is greedy, so ``deterministic`` only
+        exists for compatibility and predicting never changes the agent.
+        """
         return int(np.argmax(self.q_values(obs))), None
 
     # -- plain-data files ----------------------------------------------------------------------

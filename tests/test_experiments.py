@@ -68,6 +68,16 @@ def test_cli_run_writes_config_records_and_agents(tmp_path, capsys):
         "label": "",
     }
     assert config["okbc_version"] and config["source_revision"]
+    resolved = config["resolved_settings"]  # defaults included
+    assert resolved["basis"]["sigma0"] == 0.05 and resolved["basis"]["k_min"] == 0.5
+    assert resolved["agent"] == {
+        "alpha": 0.05,
+        "gamma": 1.0,
+        "lam": 0.9,
+        "epsilon": 0.0,
+        "traces": "accumulating",
+    }
+    assert resolved["task"]["max_steps"] == 300 and resolved["task"]["random_start"] is False
     episodes = rows(out / "episodes.csv")
     assert len(episodes) == 6
     assert list(episodes[0]) == ["run", "episode", "steps", "return", "basis_size", "seconds"]

@@ -116,6 +116,18 @@ class Experiment:
         basis = BASES[self.basis](**basis_settings)
         return SarsaLambda(env, basis, seed=self.run_seed(run), **agent_settings)
 
+    def resolved_settings(self) -> dict[str, dict[str, Any]]:
+        """Every setting the runs use, defaults included: task, basis and agent."""
+        agent = self.build(0)
+        raw = agent.env.unwrapped
+        task = {name: getattr(raw, name) for name in _parameters(TASKS[self.task])}
+        task.update(
+            env_id=ENV_IDS[self.task, self.variant], time_limit=agent.env.spec.max_episode_steps
+        )
+        names = [n for n in _parameters(SarsaLambda) if n != "alpha"]
+        agent_settings = {"alpha": agent.alpha, **{n: getattr(agent, n) for n in names}}
+        return {"task": task, "basis": agent.basis.get_params(), "agent": agent_settings}
+
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 

@@ -2,7 +2,8 @@
 
 Folder layout::
 
-    OUT/config.json              the experiment, okbc's version and source revision
+    OUT/config.json              the experiment, every setting it resolves to (defaults
+                                 included), okbc's version and source revision
     OUT/runs/run-0003.csv        per-episode records of run 3, written when the run ends
     OUT/runs/run-0003.agent.npz  the agent at the end of run 3 (SarsaLambda.load reads it)
     OUT/episodes.csv             all runs' records, written when every run has ended
@@ -148,11 +149,11 @@ def execute_run(experiment: dict, run: int, out: str, progress=None) -> int:
     return int(np.nansum(records["steps"]))
 
 
-def claim_folder(out: Path, kind: str, content: dict, data: str) -> None:
+def claim_folder(out: Path, kind: str, content: dict, data: str, extra: dict | None = None) -> None:
     """Make ``out`` hold this ``kind`` ("experiment" or "sweep") of ``content``: write
-    ``out/<kind>.json``, or check that the one there holds the same content, so that a re-run
-    resumes it and a different one is refused. Creates ``out/<data>`` and clears temporaries
-    that a crash left."""
+    ``out/<kind>.json`` (with ``extra`` beside it), or check that the one there holds the same
+    content, so that a re-run resumes it and a different one is refused. Creates ``out/<data>``
+    and clears temporaries that a crash left."""
     path = out / ("config.json" if kind == "experiment" else f"{kind}.json")
     content = json.loads(json.dumps(content))  # as it reads back
     if path.exists():
@@ -169,6 +170,7 @@ def claim_folder(out: Path, kind: str, content: dict, data: str) -> None:
     else:
         record = {
             kind: content,
+            **(extra or {}),
             "okbc_version": okbc.__version__,
             "source_revision": source_revision(),
         }
@@ -251,7 +253,8 @@ def run_experiments(
     everything in this process. Returns each experiment's records, in order.
     """
     for exp, out in jobs:
-        claim_folder(Path(out), "experiment", exp.to_dict(), "runs")
+        resolved = {"resolved_settings": exp.resolved_settings()}
+        claim_folder(Path(out), "experiment", exp.to_dict(), "runs", resolved)
     pending = [
         (exp, Path(out), run)
         for exp, out in jobs

@@ -9,11 +9,9 @@ from gymnasium import spaces
 from gymnasium.envs.classic_control import MountainCarEnv
 
 import okbc  # noqa: F401
-from okbc.agents import DivergenceError, SarsaLambda
+from okbc.agents import DivergenceError, SarsaLambda, sarsa_lambda
 from okbc.agents import _kernels as K
 from okbc.bases import Fourier, KernelClustering
-
-CARTPOLE_BOUNDS = [(-2.4, 2.4), (-6.0, 6.0), (-0.21, 0.21), (-6.0, 6.0)]
 
 
 def settings(**overrides):
@@ -27,16 +25,28 @@ def settings(**overrides):
         new_weight_scale=0.0,
         cluster_first=True,
     )
-    return K.make_settings(**{**base, **overrides})
+    fields = K.COMMON_SETTINGS + SarsaLambda.settings_fields
+    return K.make_settings(fields, **{**base, **overrides})
+
+
+def sarsa_update(phi_s, a, w, e, scale, settings, phi_next=None, a_next=-1, reward=0.0):
+    """SARSA(lambda)'s update kernel on hand-made arrays (terminal when phi_next is None)."""
+    terminated = phi_next is None
+    phi_next = np.zeros_like(phi_s) if terminated else phi_next
+    n = phi_s.shape[0]
+    return sarsa_lambda.update(
+        (e,), w, scale, phi_s, a, phi_next, a_next, n, reward, terminated, settings
+    )
 
 
 def test_one_sarsa_lambda_update_by_hand():
     phi_s = np.array([[1.0, 0.0], [0.5, 0.2], [0.0, 0.3]])
+    phi_next = np.array([[0.0, 2.0], [0.0, 0.0], [0.0, 1.0]])
     w = np.array([0.2, -0.4, 1.0])
     e = np.array([0.1, 0.0, -0.2])
     scale = np.array([1.0, 0.5, 1.0])
-    target = 1.0 + 0.9 * 2.0  # r + gamma Q(s', a')
-    delta = K.td_update(phi_s, 0, 3, w, e, scale, target, settings())
+    delta = sarsa_update(phi_s, 0, w, e, scale, settings(), phi_next, 1, reward=1.0)
+    target = 1.0 + 0.9 * (2.0 * 0.2 + 1.0 * 1.0)  # r + gamma Q(s', a')
     q_sa = 1.0 * 0.2 + 0.5 * -0.4
     assert delta == pytest.approx(target - q_sa)  # Eq. 6
     e_expected = 0.9 * 0.5 * np.array([0.1, 0.0, -0.2]) + phi_s[:, 0]
@@ -48,27 +58,27 @@ def test_one_sarsa_lambda_update_by_hand():
 def test_replacing_traces_keep_the_larger_magnitude():
     phi_s = np.array([[1.0], [0.1]])
     e = np.array([0.5, 2.0])
-    K.td_update(
-        phi_s, 0, 2, np.zeros(2), e, np.ones(2), 0.0, settings(replacing=True, gamma=1, lam=1)
-    )
+    sarsa_update(phi_s, 0, np.zeros(2), e, np.ones(2), settings(replacing=True, gamma=1, lam=1))
     np.testing.assert_array_equal(e, [1.0, 2.0])
 
 
-def fourier_transition(terminated, truncated):
+def fourier_transition(terminated):
     """One transition of a 1-d order-1 Fourier agent from hand-made features."""
     basis = Fourier(order=1)
     basis.bind(spaces.Box(np.zeros(1), np.ones(1), dtype=np.float64), 2)
     w = np.array([0.5, 1.0, -1.0, 2.0])
-    e = np.zeros(4)
+    e = np.ones(4)
     phi_s = np.zeros((4, 2))
     s, s_next = np.array([0.0]), np.array([1.0])
-    basis.kernels[0](basis.state, 4, s, phi_s)
-    out = K.specialize(basis.kernels).transition(
+    basis.kernels.features(basis.state, 4, s, phi_s)
+    record = np.zeros(1, dtype=K.EPISODE_RECORD)
+    episode = K.specialize(basis.kernels, SarsaLambda.kernels)
+    out = episode.transition(
         basis.state,
         4,
         w,
-        e,
         basis.step_scale(),
+        (e,),
         phi_s,
         np.zeros((4, 2)),
         np.zeros(2),
@@ -77,63 +87,35 @@ def fourier_transition(terminated, truncated):
         -1.0,
         s_next,
         terminated,
-        truncated,
+        0.0,
+        record,
         settings(gamma=1.0, lam=0.9, alpha=0.1),
         np.zeros(1, np.uint64),
     )
-    return out, e
+    return out, e, record, episode, basis
 
 
 def test_termination_does_not_bootstrap():
-    (a_next, _, delta), _ = fourier_transition(terminated=True, truncated=False)
+    (a_next, _, delta), _, record, _, _ = fourier_transition(terminated=True)
     q_sa = 0.5 * 1.0 + 1.0 * 1.0  # phi(0) = (cos 0, cos 0)
     assert a_next == -1
     assert delta == pytest.approx(-1.0 - q_sa)
+    assert record[0]["steps"] == 1 and record[0]["return"] == -1.0
+    assert record[0]["mean_abs_td_error"] == abs(delta)
 
 
-def test_truncation_bootstraps_then_clears_the_traces():
-    (a_next, _, delta), e = fourier_transition(terminated=False, truncated=True)
+def test_other_steps_bootstrap_and_the_next_episode_clears_the_traces():
+    (a_next, n, delta), e, _, episode, basis = fourier_transition(terminated=False)
     q_next = {0: 0.5 - 1.0, 1: -1.0 - 2.0}  # phi(1) = (cos 0, cos pi) = (1, -1)
     assert a_next == 0  # greedy: Q(s', 0) = -0.5 > Q(s', 1) = -3
     assert delta == pytest.approx(-1.0 + q_next[0] - 1.5)
+    assert e.any()
+    w = np.zeros(4)
+    episode.begin_episode(
+        basis.state, n, w, (e,), np.zeros((4, 2)), np.zeros(2), np.array([0.5]),
+        settings(), np.zeros(1, np.uint64),
+    )  # fmt: skip
     np.testing.assert_array_equal(e, 0.0)
-
-
-def make_basis(kind, bounds=None):
-    if kind == "kernel_clustering":
-        return KernelClustering(state_bounds=bounds)
-    return Fourier(state_bounds=bounds)
-
-
-PATH_CASES = [
-    ("okbc/MountainCar-RLGlue-v0", None),
-    ("okbc/Acrobot-RLGlue-v0", None),
-    ("okbc/CartPole-RLGlue-v0", CARTPOLE_BOUNDS),
-    ("okbc/MountainCar-v0", None),
-    ("okbc/Acrobot-v1", None),
-    ("okbc/CartPole-v1", CARTPOLE_BOUNDS),
-]
-
-
-@pytest.mark.parametrize("kind", ["kernel_clustering", "fourier"])
-@pytest.mark.parametrize(("env_id", "bounds"), PATH_CASES)
-def test_compiled_and_generic_paths_give_identical_numbers(env_id, bounds, kind):
-    runs = {}
-    for path in ("compiled", "generic"):
-        env = gym.make(env_id, max_steps=400) if "RLGlue" in env_id else gym.make(env_id)
-        alpha = 0.001 if kind == "fourier" else None  # 6-d Acrobot: 4096 features per action
-        agent = SarsaLambda(
-            env, make_basis(kind, bounds), alpha=alpha, seed=3, path=path, epsilon=0.05
-        )
-        assert agent.uses_compiled_path == (path == "compiled")
-        runs[path] = agent.learn(episodes=6), agent
-    (compiled, a), (generic, b) = runs["compiled"], runs["generic"]
-    np.testing.assert_array_equal(compiled["steps"], generic["steps"])
-    np.testing.assert_array_equal(compiled["return"], generic["return"])
-    np.testing.assert_array_equal(compiled["basis_size"], generic["basis_size"])
-    np.testing.assert_array_equal(a.w, b.w)
-    for name, array in a.basis.arrays().items():
-        np.testing.assert_array_equal(array, b.basis.arrays()[name], err_msg=name)
 
 
 def test_compiled_okbc_task_equals_generic_path_on_gymnasiums_own_env():
@@ -144,19 +126,6 @@ def test_compiled_okbc_task_equals_generic_path_on_gymnasiums_own_env():
         ours.learn(episodes=4)["steps"], theirs.learn(episodes=4)["steps"]
     )
     np.testing.assert_array_equal(ours.w, theirs.w)
-
-
-def test_growth_into_doubling_capacity_changes_no_number():
-    env_id = "okbc/Acrobot-RLGlue-v0"
-    small = SarsaLambda(gym.make(env_id), KernelClustering(initial_capacity=1), seed=2)
-    large = SarsaLambda(gym.make(env_id), KernelClustering(initial_capacity=4096), seed=2)
-    np.testing.assert_array_equal(
-        small.learn(episodes=3)["steps"], large.learn(episodes=3)["steps"]
-    )
-    n = small.basis.n_features
-    assert n > 64
-    assert small.w.shape[0] == small.basis.capacity == 2 ** int(np.ceil(np.log2(n)))
-    np.testing.assert_array_equal(small.w[:n], large.w[:n])
 
 
 def test_same_seed_same_numbers_other_seed_other_numbers():
@@ -210,29 +179,6 @@ def test_predict_is_greedy_in_q():
     action, state = agent.predict(obs)
     assert state is None
     assert action == int(np.argmax(agent.q_values(obs)))
-
-
-@pytest.mark.parametrize("kind", ["kernel_clustering", "fourier"])
-def test_save_load_round_trip_continues_identically(tmp_path, kind):
-    env_a, env_b = gym.make("okbc/Acrobot-RLGlue-v0"), gym.make("okbc/Acrobot-RLGlue-v0")
-    straight = SarsaLambda(env_a, make_basis(kind), seed=4, epsilon=0.05)
-    straight.learn(episodes=4)
-    saved = SarsaLambda(env_b, make_basis(kind), seed=4, epsilon=0.05)
-    saved.learn(episodes=2)
-    path = saved.save(tmp_path / "agent")
-    assert path.suffix == ".npz"
-    with np.load(path, allow_pickle=False) as data:  # plain data only
-        assert "meta" in data.files
-    loaded = SarsaLambda.load(path, env=env_b)
-    obs = np.array([0.1, -0.2, 0.3, 0.4])
-    np.testing.assert_array_equal(loaded.q_values(obs), saved.q_values(obs))
-    loaded.learn(episodes=2)
-    np.testing.assert_array_equal(loaded.w, straight.w)
-    assert loaded.episodes_done == 4
-    predict_only = SarsaLambda.load(path)
-    assert predict_only.predict(obs)[0] == saved.predict(obs)[0]
-    with pytest.raises(RuntimeError, match="no environment"):
-        predict_only.learn(episodes=1)
 
 
 def test_corrupt_truncated_and_foreign_files_are_refused(tmp_path):

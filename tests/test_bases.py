@@ -23,7 +23,7 @@ def bound_clustering(n_actions=3, **params):
 
 def phi_of(basis, s):
     phi = np.zeros((basis.capacity, basis.n_actions))
-    basis.kernels[0](basis.state, basis.n_features, np.asarray(s, dtype=float), phi)
+    basis.kernels.features(basis.state, basis.n_features, np.asarray(s, dtype=float), phi)
     return phi
 
 
@@ -31,7 +31,7 @@ def visit(basis, s, a):
     """One clustering step for (s, a), as the agent does it; returns the changed index."""
     s = np.asarray(s, dtype=float)
     phi = phi_of(basis, s)
-    basis.n_features, changed = kc.observe(basis.state, basis.n_features, s, a, phi)
+    basis.n_features, changed = kc.adapt(basis.state, basis.n_features, s, a, phi, 0.0)
     return changed
 
 
@@ -50,7 +50,7 @@ def test_first_pair_creates_a_cluster_with_the_papers_prototype():
     np.testing.assert_allclose(basis.variances, [[0.01, 0.01]])
     np.testing.assert_allclose(basis.action_probabilities, [[0.1, 0.8, 0.1]])
     # The default pseudo-count makes the creating visit count as one: nu = 1 / 0.8.
-    assert basis.state[5][0] == pytest.approx(1.25)
+    assert basis.named_state.totals[0] == pytest.approx(1.25)
 
 
 def test_basis_function_is_the_product_kernel():
@@ -99,7 +99,7 @@ def test_adaptation_is_eqs_13_to_15(covariance):
     )
     np.testing.assert_allclose(basis.centroids[0], mu, rtol=1e-14)
     np.testing.assert_allclose(basis.variances[0], var, rtol=1e-14)  # Eq. 14
-    counts = basis.state[4][0]
+    counts = basis.named_state.counts[0]
     np.testing.assert_allclose(counts, [0.125, 0.125, 2.0])  # Eq. 15: one more visit of a = 2
     if covariance == "paper":
         assert (basis.variances[0] > sigma0**2).all()  # as printed, Eq. 14 only widens
@@ -112,7 +112,7 @@ def test_papers_statement_on_how_a_visit_moves_the_action_probabilities():
     visit(basis, [0.5, 0.5], 0)
     for _ in range(3):
         visit(basis, [0.5, 0.5], 0)
-    n = basis.state[4][0].copy()
+    n = basis.named_state.counts[0].copy()
     nu = n.sum()
     before = n / nu
     visit(basis, [0.5, 0.5], 0)
@@ -125,7 +125,7 @@ def test_papers_statement_on_how_a_visit_moves_the_action_probabilities():
 def test_prior_count_sets_the_pseudo_count_total():
     basis = bound_clustering(n_actions=2, prior_count=10.0, initial_action_prob=0.7)
     visit(basis, [0.1, 0.1], 1)
-    np.testing.assert_allclose(basis.state[4][0], [3.0, 7.0])
+    np.testing.assert_allclose(basis.named_state.counts[0], [3.0, 7.0])
 
 
 def test_max_clusters_caps_creation():
@@ -151,7 +151,7 @@ def test_fourier_features_against_the_formula():
         norm = math.sqrt(sum(ci * ci for ci in c))
         assert basis.step_scale()[i] == pytest.approx(1.0 / norm if norm else 1.0)
     one = np.zeros_like(phi)
-    basis.kernels[1](basis.state, block + 5, s, one)  # refresh agrees with features
+    basis.kernels.refresh(basis.state, block + 5, s, one)  # refresh agrees with features
     np.testing.assert_array_equal(one[block + 5], phi[block + 5])
 
 

@@ -60,6 +60,7 @@ def test_cli_run_writes_config_records_and_agents(tmp_path, capsys):
     assert config["experiment"] == {
         "task": "mountain_car",
         "basis": "kernel_clustering",
+        "learner": "sarsa_lambda",
         "variant": "rlglue",
         "settings": {"max_steps": 300, "sigma0": 0.05},
         "episodes": 3,
@@ -70,7 +71,7 @@ def test_cli_run_writes_config_records_and_agents(tmp_path, capsys):
     assert config["okbc_version"] and config["source_revision"]
     resolved = config["resolved_settings"]  # defaults included
     assert resolved["basis"]["sigma0"] == 0.05 and resolved["basis"]["k_min"] == 0.5
-    assert resolved["agent"] == {
+    assert resolved["learner"] == {
         "alpha": 0.05,
         "gamma": 1.0,
         "lam": 0.9,
@@ -80,7 +81,15 @@ def test_cli_run_writes_config_records_and_agents(tmp_path, capsys):
     assert resolved["task"]["max_steps"] == 300 and resolved["task"]["random_start"] is False
     episodes = rows(out / "episodes.csv")
     assert len(episodes) == 6
-    assert list(episodes[0]) == ["run", "episode", "steps", "return", "basis_size", "seconds"]
+    assert list(episodes[0]) == [
+        "run",
+        "episode",
+        "steps",
+        "return",
+        "mean_abs_td_error",
+        "basis_size",
+        "seconds",
+    ]
     assert [(r["run"], r["episode"]) for r in episodes] == [
         (str(r), str(e)) for r in range(2) for e in range(3)
     ]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import inspect
 import re
 import sys
@@ -10,14 +11,16 @@ import tomllib
 from pathlib import Path
 
 from okbc import figures
-from okbc.agents import SarsaLambda
+from okbc.agents import LEARNERS
 from okbc.bases import BASES
-from okbc.envs import RLGLUE_MAX_STEPS, TASKS, VARIANTS
+from okbc.envs import ENV_IDS, RLGLUE_MAX_STEPS, TASKS, VARIANTS
 from okbc.experiments import Experiment, load_results, run_experiment
-from okbc.experiments.config import DEFAULT_STATE_BOUNDS, ENV_IDS, parse_assignments
+from okbc.experiments.config import DEFAULT_LEARNER, parameters, parse_assignments
+from okbc.experiments.runner import agent_file
 from okbc.experiments.sweep import load_sweep, load_sweep_folder, run_sweep, sensitivity_table
 
-EXPERIMENT_KEYS = ("task", "variant", "basis", "episodes", "runs", "seed", "label")
+# The experiment's fields that a config file or a flag may set (settings go in [settings]).
+EXPERIMENT_KEYS = tuple(f.name for f in dataclasses.fields(Experiment) if f.name != "settings")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -48,19 +51,19 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--config",
         type=Path,
-        help="TOML file: task, variant, basis, episodes, "
-        "runs, seed, label and a [settings] table; flags override it",
+        help=f"TOML file: {', '.join(EXPERIMENT_KEYS)} and a [settings] table; flags override it",
     )
     run.add_argument("--task", choices=sorted(TASKS))
     run.add_argument("--variant", choices=VARIANTS, help="default: rlglue")
     run.add_argument("--basis", choices=sorted(BASES), help="default: kernel_clustering")
+    run.add_argument("--learner", choices=sorted(LEARNERS), help=f"default: {DEFAULT_LEARNER}")
     run.add_argument(
         "--set",
         dest="settings",
         action="append",
         default=[],
         metavar="NAME=VALUE",
-        help="a task, basis or agent setting (see `okbc info`); repeatable",
+        help="a task, basis or learner setting (see `okbc info`); repeatable",
     )
     run.add_argument("--episodes", type=int)
     run.add_argument("--runs", type=int)
@@ -115,7 +118,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sweep.set_defaults(command=cmd_sweep)
 
-    info = commands.add_parser("info", help="tasks, bases and settings with their defaults")
+    info = commands.add_parser(
+        "info", help="tasks, bases, learners and their settings with defaults"
+    )
     info.set_defaults(command=cmd_info)
     return parser
 
@@ -186,8 +191,8 @@ def cmd_plot(args: argparse.Namespace) -> int:
     written += figures.basis_sizes(results, out / "basis_size")
     for result in results:
         exp = result.experiment
-        if exp.task == "mountain_car" and exp.basis == "kernel_clustering":
-            agent = result.folder / "runs" / "run-0000.agent.npz"
+        if exp.task == "mountain_car" and hasattr(BASES[exp.basis], "centroids"):
+            agent = agent_file(result.folder, 0)
             written += figures.mountain_car_clusters(agent, out / f"clusters-{result.folder.name}")
     print("\n".join(str(p) for p in written))
     return 0
@@ -221,37 +226,37 @@ def parameter_docs(cls) -> dict[str, str]:
     return {k: re.split(r"\.\s+(?=[A-Z`])", v)[0].rstrip(".") for k, v in docs.items()}
 
 
-def _describe_parameters(callable_, docs: dict[str, str], skip: set[str]) -> list[str]:
+def _describe_parameters(cls) -> list[str]:
+    docs = parameter_docs(cls)
     lines = []
-    for name, p in inspect.signature(callable_).parameters.items():
-        if name in skip or p.kind is not p.POSITIONAL_OR_KEYWORD:
-            continue
+    for name, default in parameters(cls).items():
         meaning = docs.get(name, "")
-        lines.append(f"    {name} = {p.default!r}" + (f"  -- {meaning}" if meaning else ""))
+        lines.append(f"    {name} = {default!r}" + (f"  -- {meaning}" if meaning else ""))
     return lines
 
 
 def cmd_info(args: argparse.Namespace) -> int:
-    skip = {"self", "env", "basis", "seed", "path", "variant", "render_mode"}
-    lines = ["Tasks (--task), variants (--variant): gymnasium | rlglue"]
+    lines = [f"Tasks (--task), variants (--variant): {' | '.join(VARIANTS)}"]
     for task, cls in TASKS.items():
         ids = ", ".join(ENV_IDS[task, v] for v in VARIANTS)
         summary = inspect.getdoc(sys.modules[cls.__module__]).splitlines()[0]
         lines.append(f"  {task}: {summary}")
         lines.append(f"    ids: {ids}")
-        lines += _describe_parameters(cls, parameter_docs(cls), skip)
+        lines += _describe_parameters(cls)
         lines.append(
             f"    (experiments use the registered ids: the RL-Glue ones cap episodes at "
             f"{RLGLUE_MAX_STEPS:,} steps)"
         )
-        if task in DEFAULT_STATE_BOUNDS:
-            lines.append(f"    (state_bounds default in experiments: {DEFAULT_STATE_BOUNDS[task]})")
+        if cls.state_bounds is not None:
+            lines.append(f"    (state_bounds default in experiments: {cls.state_bounds})")
     lines.append("\nBases (--basis), settings for --set:")
     for name, cls in BASES.items():
         lines.append(f"  {name}: {inspect.getdoc(cls).splitlines()[0]}")
-        lines += _describe_parameters(cls, parameter_docs(cls), skip)
-    lines.append("\nAgent (SARSA(lambda)), settings for --set:")
-    lines += _describe_parameters(SarsaLambda, parameter_docs(SarsaLambda), skip)
+        lines += _describe_parameters(cls)
+    lines.append(f"\nLearners (--learner, default {DEFAULT_LEARNER}), settings for --set:")
+    for name, cls in LEARNERS.items():
+        lines.append(f"  {name}: {inspect.getdoc(cls).splitlines()[0]}")
+        lines += _describe_parameters(cls)
     print("\n".join(lines))
     return 0
 

@@ -12,7 +12,9 @@ from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
 from matplotlib.patches import Ellipse
 
-from okbc.agents import SarsaLambda
+from okbc import agents
+from okbc.agents import LEARNERS
+from okbc.bases import BASES
 from okbc.experiments.results import Results, mean_ci, smooth
 
 TASK_TITLES = {"mountain_car": "Mountain Car", "cartpole": "Cart-Pole", "acrobot": "Acrobot"}
@@ -25,9 +27,8 @@ def method_label(result: Results) -> str:
     exp = result.experiment
     if exp.label:
         return exp.label
-    if exp.basis == "fourier":
-        return f"O({exp.settings.get('order', 3)}) Fourier"
-    return "kernel clustering"
+    basis_settings = exp.split_settings()["basis"]
+    return f"{BASES[exp.basis].label(basis_settings)}, {LEARNERS[exp.learner].title}"
 
 
 def save(fig: Figure, base: Path) -> list[Path]:
@@ -41,7 +42,7 @@ def save(fig: Figure, base: Path) -> list[Path]:
 def panel_title(result: Results) -> str:
     """The task, its variant and any task setting (e.g. Cart-Pole's reward)."""
     exp = result.experiment
-    task_settings = exp.split_settings()[0]
+    task_settings = exp.split_settings()["task"]
     extras = "".join(f", {k}={v}" for k, v in sorted(task_settings.items()))
     return f"{TASK_TITLES[exp.task]} ({exp.variant}{extras})"
 
@@ -110,7 +111,7 @@ def basis_sizes(results: Sequence[Results], base: Path) -> list[Path]:
 def mountain_car_clusters(agent_path: Path, base: Path, resolution: int = 160) -> list[Path]:
     """A learned Mountain Car agent: greedy policy as background, clusters as 1-sigma ellipses
     coloured by their most probable action."""
-    agent = SarsaLambda.load(agent_path)
+    agent = agents.load(agent_path)
     basis = agent.basis
     (x_lo, v_lo), (x_hi, v_hi) = basis.lo, basis.lo + basis.width
     xs, vs = np.linspace(x_lo, x_hi, resolution), np.linspace(v_lo, v_hi, resolution)

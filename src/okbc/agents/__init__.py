@@ -1,5 +1,20 @@
-"""Agents: SARSA(lambda) over okbc's bases, compiled for okbc's tasks, generic for the rest."""
+"""Agents: linear learners over okbc's bases, compiled for okbc's tasks, generic for the rest.
 
-from okbc.agents.sarsa_lambda import DivergenceError, SarsaLambda
+``LEARNERS`` is the registry the CLI, configs, ``okbc info``, figures and contract tests read;
+a learner is one module plus one entry here (the contract: :mod:`okbc.agents.base`).
+"""
 
-__all__ = ["DivergenceError", "SarsaLambda"]
+from okbc.agents.base import DivergenceError, LinearAgent
+from okbc.agents.sarsa_lambda import SarsaLambda
+
+LEARNERS: dict[str, type[LinearAgent]] = {
+    SarsaLambda.name: SarsaLambda,
+}
+
+
+def load(path, env=None) -> LinearAgent:
+    """Read any learner's saved agent (:meth:`LinearAgent.save`); pass ``env`` to go on learning."""
+    return LinearAgent.load(path, env=env)
+
+
+__all__ = ["LEARNERS", "DivergenceError", "LinearAgent", "SarsaLambda", "load"]

@@ -1,23 +1,29 @@
-"""SARSA(lambda) with a (possibly growing) linear basis, as numba kernels.
+"""The learner-agnostic episode, as numba templates over a task, a basis and a learner.
 
-Both of the agent's paths are built from the same kernels, so the same transitions give the
+Both of an agent's paths are built from the same templates, so the same transitions give the
 same numbers on both:
 
-* :func:`begin_episode` - features of the first state, the first action, its clustering visit;
+* :func:`begin_episode` - the learner's start of episode, features of the first state, the
+  first action and the basis's visit to it;
 * :func:`transition` - one environment transition: next features and action (Algorithm 1,
-  lines 3-4), the basis's visit (lines 5-12) and the TD update (line 13, Eqs. 6-7);
-* :func:`make_room` - the one place where capacity grows: the basis, the weights, the traces,
-  the step sizes and the feature buffers, together, by doubling;
+  lines 3-4), the basis's visit (lines 5-12) and the learner's update (line 13);
+* :func:`make_room` - the one place where capacity grows: the basis, the weights, the step
+  sizes, the learner's own arrays and the feature buffers, together, by doubling;
 * :func:`run_episode` - the compiled path: a whole episode, the task's dynamics included.
 
 The generic path calls the first three from Python around ``env.step``.
 
-Those four are templates over a basis's kernels ``features``, ``refresh``, ``observe`` and
-``grow`` (:mod:`okbc.bases.base`) and a task's ``task_step`` and ``task_observe``
-(:mod:`okbc.envs._base`): :func:`specialize` compiles a copy of them in which these names are
-one basis's kernels and one task's functions. Calls to globals compile to direct calls, and
-the generic path's per-step calls from Python pass only arrays and numbers (a function passed
-as an argument costs microseconds of dispatch per call). ``phi`` arrays have shape
+The templates call three families of kernels by name, bound by :func:`specialize`:
+
+* the basis's :class:`okbc.bases.base.BasisKernels`: ``features``, ``refresh``, ``adapt``,
+  ``grow``;
+* the learner's :class:`LearnerKernels` (below): ``begin``, ``update``, ``grow``,
+  ``exploration``;
+* the task's ``step`` and ``observe`` (:mod:`okbc.envs._base`), for ``run_episode`` only.
+
+:func:`specialize` compiles a copy of the templates in which these names are one basis's,
+one learner's and one task's functions, so every call is direct (a function passed as an
+argument costs microseconds of dispatch per call). ``phi`` arrays have shape
 (capacity, n_actions).
 """
 
@@ -27,38 +33,70 @@ import functools
 import math
 import types
 from types import SimpleNamespace
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit
 
 from okbc._rng import integer, uniform
-from okbc.bases.base import grow_rows, scale_state
+from okbc.bases.base import BasisKernels, grow_rows, scale_state
 
 NEW_WEIGHT_CODES = {"zero": 0, "random": 1, "q": 2}
 STATUS_OK, STATUS_DIVERGED = 0, 1
 
+# What the templates read, whatever the learner: the first fields of every learner's settings
+# (a one-element structured array: numba reads fields by name, and calls from Python type it at
+# array speed; a NamedTuple costs microseconds per call).
+COMMON_SETTINGS = (
+    ("gamma", np.float64),
+    ("new_weight", np.int64),  # NEW_WEIGHT_CODES: how a feature the basis creates starts
+    ("new_weight_scale", np.float64),
+    ("cluster_first", np.bool_),  # Algorithm 1's order: adapt the basis, then the update
+)
 
-# The agent's constants, as a one-element structured array: numba reads its fields by name, and
-# calls from Python type it at array speed (a NamedTuple costs microseconds per call).
-SETTINGS = np.dtype(
+# What one episode reports, filled by the templates on both paths: adding a metric is a field
+# here and its line in record_step.
+EPISODE_RECORD = np.dtype(
     [
-        ("alpha", np.float64),
-        ("gamma", np.float64),
-        ("lam", np.float64),
-        ("epsilon", np.float64),
-        ("replacing", np.bool_),
-        ("new_weight", np.int64),  # NEW_WEIGHT_CODES
-        ("new_weight_scale", np.float64),
-        ("cluster_first", np.bool_),  # Algorithm 1's order: cluster x_{t+1}, then the TD update
+        ("steps", np.int64),
+        ("return", np.float64),
+        ("mean_abs_td_error", np.float64),
     ]
 )
 
 
-def make_settings(**values) -> np.ndarray:
-    missing = set(SETTINGS.names) - set(values)
-    if missing:
-        raise TypeError(f"missing settings: {sorted(missing)}")
-    settings = np.zeros(1, dtype=SETTINGS)
+class LearnerKernels(NamedTuple):
+    """A learner's numba kernels; ``arrays`` is the learner's tuple of arrays, in the order its
+    class declares them (``LinearAgent.arrays``), and ``settings`` its structured settings.
+
+    ``begin(arrays, settings)``
+        Start of an episode (clear the traces).
+    ``update(arrays, w, scale, phi_s, a, phi_next, a_next, n, reward, terminated, settings)``
+        Learn from (s, a, r, s', a'): change ``w[:n]`` (per-feature step multipliers
+        ``scale``) and the learner's arrays; returns the TD error. ``phi_s[:, a]`` is
+        phi(s, a), ``phi_next[:, a_next]`` is phi(s', a'); when ``terminated`` there is no
+        s' (``a_next`` is -1) and nothing to bootstrap from.
+    ``grow(arrays, capacity) -> arrays``
+        The same arrays with room for ``capacity`` features (new entries start as for a new
+        feature: zero traces, zero statistics).
+    ``exploration(arrays, settings) -> float``
+        The probability of a random action now (epsilon-greedy; ties are always random).
+    """
+
+    begin: Any
+    update: Any
+    grow: Any
+    exploration: Any
+
+
+def make_settings(fields: tuple, **values) -> np.ndarray:
+    """A one-element structured array of ``fields`` holding ``values`` (all of them)."""
+    dtype = np.dtype(list(fields))
+    missing = set(dtype.names) - set(values)
+    unknown = set(values) - set(dtype.names)
+    if missing or unknown:
+        raise TypeError(f"settings: missing {sorted(missing)}, unknown {sorted(unknown)}")
+    settings = np.zeros(1, dtype=dtype)
     for name, value in values.items():
         settings[name] = value
     return settings
@@ -103,14 +141,24 @@ def select_action(q, epsilon, rng):
     return n_actions - 1  # unreachable
 
 
-def visit(basis, n, s, a, phi_s, q_sa, w, settings, rng, s_prev, phi_prev):
-    """Let the basis learn from x = (s, a) (Algorithm 1, lines 5-12); returns the new size.
+@njit(cache=True)
+def record_step(record, reward, delta):
+    """Add one transition to the episode's record (:data:`EPISODE_RECORD`)."""
+    r = record[0]
+    r.steps += 1
+    r["return"] += reward
+    r.mean_abs_td_error += (abs(delta) - r.mean_abs_td_error) / r.steps
 
-    A created feature gets its weight (line 8); the one feature that changed is recomputed in
-    ``phi_s`` and, when ``phi_prev`` is given (Algorithm 1's order), in ``phi_prev`` at
-    ``s_prev``, so that the TD update sees the basis after the visit.
+
+def visit(basis, n, s, a, phi_s, q_sa, w, delta, settings, rng, s_prev, phi_prev):
+    """Let the basis adapt to x = (s, a) (Algorithm 1, lines 5-12); returns the new size.
+
+    ``delta`` is the latest TD error (for a basis that grows where the error is). A created
+    feature gets its weight (line 8); the one feature that changed is recomputed in ``phi_s``
+    and, when ``phi_prev`` is given (Algorithm 1's order), in ``phi_prev`` at ``s_prev``, so
+    that the update sees the basis after the visit.
     """
-    n_new, changed = observe(basis, n, s, a, phi_s)
+    n_new, changed = adapt(basis, n, s, a, phi_s, delta)
     if changed < 0:
         return n
     if n_new > n:
@@ -127,36 +175,13 @@ def visit(basis, n, s, a, phi_s, q_sa, w, settings, rng, s_prev, phi_prev):
     return n_new
 
 
-@njit(cache=True)
-def td_update(phi_s, a, n, w, e, scale, target, settings):
-    """delta = target - Q(s, a) (Eq. 6); e = gamma lambda e + phi(s, a); w += alpha delta e (Eq. 7).
-
-    ``target`` is r + gamma Q(s', a'), or r alone at a terminal state. Replacing traces keep,
-    per feature, whichever of the decayed trace and the new feature value is larger in
-    magnitude: the classic replacing trace for binary features.
-    """
-    p = settings[0]
-    delta = target - q_value(phi_s, n, w, a)
-    decay = p.gamma * p.lam
-    step = p.alpha * delta
-    for f in range(n):
-        trace = decay * e[f]
-        feature = phi_s[f, a]
-        if p.replacing:
-            e[f] = feature if abs(feature) >= abs(trace) else trace
-        else:
-            e[f] = trace + feature
-        w[f] += step * scale[f] * e[f]
-    return delta
-
-
-def begin_episode(basis, n, w, e, phi_s, q, s, settings, rng):
-    """Clear the traces, choose the first action and cluster the first pair; returns (a, n)."""
-    e[:] = 0.0
+def begin_episode(basis, n, w, learner, phi_s, q, s, settings, rng):
+    """Start the learner's episode, choose the first action, visit the first pair; (a, n)."""
+    learner_begin(learner, settings)
     features(basis, n, s, phi_s)
     q_values(phi_s, n, w, q)
-    a = select_action(q, settings[0].epsilon, rng)
-    n = visit(basis, n, s, a, phi_s, q[a], w, settings, rng, s, None)
+    a = select_action(q, learner_exploration(learner, settings), rng)
+    n = visit(basis, n, s, a, phi_s, q[a], w, 0.0, settings, rng, s, None)
     return a, n
 
 
@@ -164,8 +189,8 @@ def transition(
     basis,
     n,
     w,
-    e,
     scale,
+    learner,
     phi_s,
     phi_next,
     q,
@@ -174,31 +199,41 @@ def transition(
     reward,
     s_next,
     terminated,
-    truncated,
+    last_delta,
+    record,
     settings,
     rng,
 ):
     """Learn from (s, a, r, s'); returns (a', n, delta). ``phi_next`` receives phi(s', .).
 
-    Terminated: no bootstrap. Truncated: bootstrap from Q(s', a'), then clear the traces.
+    Terminated: no bootstrap. Truncated is not this function's business: it bootstraps from
+    Q(s', a') like any other step, and the next episode's ``begin`` clears the traces. The
+    basis adapts with the TD error of the previous transition when it goes first
+    (``cluster_first``: ``last_delta``, 0 on the first), with this one's otherwise.
     """
     if terminated:
-        delta = td_update(phi_s, a, n, w, e, scale, reward, settings)
+        delta = learner_update(learner, w, scale, phi_s, a, phi_next, -1, n, reward, True, settings)
+        record_step(record, reward, delta)
         return -1, n, delta
     features(basis, n, s_next, phi_next)
     q_values(phi_next, n, w, q)
+    a_next = select_action(q, learner_exploration(learner, settings), rng)
     p = settings[0]
-    a_next = select_action(q, p.epsilon, rng)
     if p.cluster_first:
-        n = visit(basis, n, s_next, a_next, phi_next, q[a_next], w, settings, rng, s, phi_s)
-        target = reward + p.gamma * q_value(phi_next, n, w, a_next)
-        delta = td_update(phi_s, a, n, w, e, scale, target, settings)
+        n = visit(
+            basis, n, s_next, a_next, phi_next, q[a_next], w, last_delta, settings, rng, s, phi_s
+        )
+        delta = learner_update(
+            learner, w, scale, phi_s, a, phi_next, a_next, n, reward, False, settings
+        )
     else:
-        target = reward + p.gamma * q[a_next]
-        delta = td_update(phi_s, a, n, w, e, scale, target, settings)
-        n = visit(basis, n, s_next, a_next, phi_next, q[a_next], w, settings, rng, s_next, None)
-    if truncated:
-        e[:] = 0.0
+        delta = learner_update(
+            learner, w, scale, phi_s, a, phi_next, a_next, n, reward, False, settings
+        )
+        n = visit(
+            basis, n, s_next, a_next, phi_next, q[a_next], w, delta, settings, rng, s_next, None
+        )
+    record_step(record, reward, delta)
     return a_next, n, delta
 
 
@@ -208,17 +243,18 @@ def is_full(n, capacity, max_features):
     return n == capacity < max_features
 
 
-def make_room(basis, max_features, w, e, scale, phi_s, phi_next):
-    """Double the capacity of the basis and, with it, of the agent's arrays.
+def make_room(basis, max_features, w, scale, learner, phi_s, phi_next):
+    """Double the capacity of the basis and, with it, of every array the agent has.
 
-    Returns the new (basis, w, e, scale, phi_s, phi_next); the caller asks :func:`is_full` first.
+    Returns the new (basis, w, scale, learner, phi_s, phi_next); the caller asks
+    :func:`is_full` first.
     """
     capacity = min(2 * w.shape[0], max_features)
     return (
-        grow(basis, capacity),
+        basis_grow(basis, capacity),
         grow_rows(w, capacity, 0.0),
-        grow_rows(e, capacity, 0.0),
         grow_rows(scale, capacity, 1.0),
+        learner_grow(learner, capacity),
         grow_rows(phi_s, capacity, 0.0),
         grow_rows(phi_next, capacity, 0.0),
     )
@@ -229,8 +265,8 @@ def run_episode(
     n,
     max_features,
     w,
-    e,
     scale,
+    learner,
     phi_s,
     phi_next,
     q,
@@ -239,37 +275,35 @@ def run_episode(
     state,
     obs,
     max_steps,
+    record,
     settings,
     rng,
 ):
     """A whole episode inside numba, from the task's ``state`` with first observation ``obs``.
 
-    Returns (steps, return, status, n, basis, w, e, scale, phi_s, phi_next, state): the arrays
-    are new objects when the basis grew. ``max_steps`` < 0: no cap.
+    Fills ``record``; returns (status, n, basis, w, scale, learner, phi_s, phi_next, state):
+    the arrays are new objects when the basis grew. ``max_steps`` < 0: no cap.
     """
     s = scale_state(obs, lo, width)
     if is_full(n, w.shape[0], max_features):
-        basis, w, e, scale, phi_s, phi_next = make_room(
-            basis, max_features, w, e, scale, phi_s, phi_next
+        basis, w, scale, learner, phi_s, phi_next = make_room(
+            basis, max_features, w, scale, learner, phi_s, phi_next
         )
-    a, n = begin_episode(basis, n, w, e, phi_s, q, s, settings, rng)
-    steps, total = 0, 0.0
+    a, n = begin_episode(basis, n, w, learner, phi_s, q, s, settings, rng)
+    delta = 0.0
     while True:
         state, reward, terminated = task_step(state, a)
-        steps += 1
-        total += reward
-        truncated = not terminated and max_steps >= 0 and steps >= max_steps
         s_next = scale_state(task_observe(state), lo, width)
         if is_full(n, w.shape[0], max_features):
-            basis, w, e, scale, phi_s, phi_next = make_room(
-                basis, max_features, w, e, scale, phi_s, phi_next
+            basis, w, scale, learner, phi_s, phi_next = make_room(
+                basis, max_features, w, scale, learner, phi_s, phi_next
             )
         a, n, delta = transition(
             basis,
             n,
             w,
-            e,
             scale,
+            learner,
             phi_s,
             phi_next,
             q,
@@ -278,35 +312,40 @@ def run_episode(
             reward,
             s_next,
             terminated,
-            truncated,
+            delta,
+            record,
             settings,
             rng,
         )
-        if not math.isfinite(delta):
-            return steps, total, STATUS_DIVERGED, n, basis, w, e, scale, phi_s, phi_next, state
-        if terminated or truncated:
-            return steps, total, STATUS_OK, n, basis, w, e, scale, phi_s, phi_next, state
+        status = STATUS_OK if math.isfinite(delta) else STATUS_DIVERGED
+        truncated = max_steps >= 0 and record[0].steps >= max_steps
+        if status == STATUS_DIVERGED or terminated or truncated:
+            return status, n, basis, w, scale, learner, phi_s, phi_next, state
         s = s_next
         phi_s, phi_next = phi_next, phi_s
 
 
 def _unbound(*args):
-    raise RuntimeError("a kernel template was called unspecialized: use specialize(basis.kernels)")
+    raise RuntimeError("a kernel template was called unspecialized: use specialize()")
 
 
-# The basis's kernels and the task's functions, bound by specialize(); here only so that the
-# templates read as plain code.
-features = refresh = observe = grow = task_step = task_observe = _unbound
+# The kernels bound by specialize(); here only so that the templates read as plain code.
+features = refresh = adapt = basis_grow = _unbound
+learner_begin = learner_update = learner_grow = learner_exploration = _unbound
+task_step = task_observe = _unbound
 _TEMPLATES = (visit, begin_episode, transition, make_room, run_episode)
 
 
 @functools.cache
-def specialize(basis_kernels, task=None) -> SimpleNamespace:
-    """The templates compiled for one basis's ``kernels`` and, for ``.run_episode``, one task's
-    ``(step, observe)``: ``.begin_episode``, ``.transition``, ``.make_room``, ``.run_episode``
-    (each compiled on its first call, once per process)."""
+def specialize(basis: BasisKernels, learner: LearnerKernels, task=None) -> SimpleNamespace:
+    """The templates compiled for one basis's and one learner's kernels and, for
+    ``.run_episode``, one task's ``(step, observe)``: ``.begin_episode``, ``.transition``,
+    ``.make_room``, ``.run_episode`` (each compiled on its first call, once per process)."""
     namespace = dict(globals())
-    namespace.update(zip(("features", "refresh", "observe", "grow"), basis_kernels, strict=True))
+    namespace.update(
+        features=basis.features, refresh=basis.refresh, adapt=basis.adapt, basis_grow=basis.grow
+    )
+    namespace.update({f"learner_{name}": kernel for name, kernel in learner._asdict().items()})
     if task is not None:
         namespace.update(task_step=task[0], task_observe=task[1])
     for template in _TEMPLATES:

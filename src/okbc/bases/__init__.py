@@ -4,6 +4,7 @@ from okbc.bases.base import Basis
 from okbc.bases.fourier import Fourier
 from okbc.bases.kernel_clustering import KernelClustering
 
-BASES: dict[str, type[Basis]] = {"kernel_clustering": KernelClustering, "fourier": Fourier}
+# The registry the CLI, configs, ``okbc info``, figures and contract tests read.
+BASES: dict[str, type[Basis]] = {cls.name: cls for cls in (KernelClustering, Fourier)}
 
 __all__ = ["BASES", "Basis", "Fourier", "KernelClustering"]

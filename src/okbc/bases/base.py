@@ -3,20 +3,16 @@
 A basis turns a (scaled) state into a feature matrix ``phi`` of shape ``(capacity, n_actions)``
 whose column ``a`` holds phi(s, a); the agent's linear Q-function is
 ``Q(s, a) = w[:n] @ phi[:n, a]`` with ``n`` the number of features in use. Its whole state is
-a tuple of numpy arrays (``basis.state``), which four numba kernels read and write:
+a tuple of numpy arrays (``basis.state``; each basis names its fields), which the four numba
+kernels of its :class:`BasisKernels` read and write.
 
-    features(state, n, s, phi)             fill phi[:n] at the scaled state s
-    refresh(state, j, s, phi)              recompute row j of phi at s (after feature j changed)
-    observe(state, n, s, a, phi_s) -> (n_new, changed)
-                                           learn from the visited pair (s, a), given phi_s = its
-                                           features; returns the new feature count and the one
-                                           feature that changed or was created (-1: none)
-    grow(state, capacity) -> state         the same state in arrays of a larger capacity
-
-A fixed basis's ``observe`` returns ``(n, -1)``. A growing one never writes past ``capacity``:
+A fixed basis's ``adapt`` returns ``(n, -1)``. A growing one never writes past ``capacity``:
 before every visit the agent calls ``make_room`` (:mod:`okbc.agents._kernels`), which doubles
-the basis (through ``grow``) and the agent's weights, traces and step sizes together when the
-basis is full: the one place where capacity changes.
+the basis (through ``grow``) and the agent's weights, step sizes and learner's arrays together
+when the basis is full: the one place where capacity changes.
+
+Adding a basis: one module with its kernels and a :class:`Basis` subclass, and one entry in
+``okbc.bases.BASES``; the contract tests then run it with every learner on both paths.
 
 States reach the kernels scaled to [0, 1] per dimension by the basis's state bounds (the
 observation space's, or ``state_bounds``), with :func:`scale_state`.
@@ -24,11 +20,32 @@ observation space's, or ``state_bounds``), with :func:`scale_state`.
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 from gymnasium import spaces
 from numba import njit
+
+
+class BasisKernels(NamedTuple):
+    """A basis's numba kernels; ``state`` is the basis's tuple of arrays, ``s`` a scaled state.
+
+    ``features(state, n, s, phi)``
+        Fill ``phi[:n]`` with phi(s, .).
+    ``refresh(state, j, s, phi)``
+        Recompute row ``j`` of ``phi`` at ``s`` (after feature ``j`` changed).
+    ``adapt(state, n, s, a, phi_s, td_error) -> (n_new, changed)``
+        Learn from the visited pair (s, a), given ``phi_s`` = its features and the latest TD
+        error; returns the new feature count and the one feature that changed or was created
+        (-1: none).
+    ``grow(state, capacity) -> state``
+        The same state in arrays of a larger capacity.
+    """
+
+    features: Any
+    refresh: Any
+    adapt: Any
+    grow: Any
 
 
 class Basis:
@@ -36,13 +53,21 @@ class Basis:
 
     #: step size used when the agent is given ``alpha=None``
     default_alpha: ClassVar[float]
+    #: its key in ``okbc.bases.BASES``, and its name in figures and reports
+    name: ClassVar[str]
+    title: ClassVar[str]
     #: how the agent initialises the weight of a feature the basis creates ("zero", "random"
     #: with half-width ``new_weight_scale``, or "q"), and whether the basis learns from a visit
     #: before the TD update ("cluster_first") or after it ("td_first"); a fixed basis keeps these
     new_weight = "zero"
     new_weight_scale = 0.0
     update_order = "cluster_first"
-    kernels: ClassVar[tuple[Any, Any, Any, Any]]  # (features, refresh, observe, grow)
+    kernels: ClassVar[BasisKernels]
+
+    @classmethod
+    def label(cls, settings: dict[str, Any]) -> str:
+        """The basis's name in figures, given the settings it was built with."""
+        return cls.title
 
     def __init__(self, state_bounds=None) -> None:
         self.state_bounds = None if state_bounds is None else check_state_bounds(state_bounds)
@@ -75,6 +100,15 @@ class Basis:
     def max_features(self) -> int:
         """The most features this basis will ever have (where doubling stops)."""
         raise NotImplementedError
+
+    def limit(self, max_features: int) -> None:
+        """Never grow past ``max_features`` (a learner whose cost grows with the basis asks);
+        a basis that already has more, or cannot be limited, refuses."""
+        if self.max_features > max_features:
+            raise ValueError(
+                f"{self!r} has {self.max_features} features, more than this learner's "
+                f"max_features={max_features}: choose a smaller basis or raise max_features"
+            )
 
     def step_scale(self) -> np.ndarray:
         """Per-feature multipliers of the agent's step size, one per feature of the capacity."""

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from okbc.bases.base import Basis
+from okbc.bases.base import Basis, BasisKernels
 from okbc.validation import check_int
 
 
@@ -53,7 +53,7 @@ def refresh(state, j, s, phi):
 
 
 @njit(cache=True)
-def observe(state, n, s, a, phi_s):
+def adapt(state, n, s, a, phi_s, td_error):
     return n, -1  # a fixed basis learns nothing from visits
 
 
@@ -80,7 +80,13 @@ class Fourier(Basis):
     """
 
     default_alpha = 0.01  # RL-Library's Fourier SARSA(lambda) agent
-    kernels = (features, refresh, observe, grow)
+    name = "fourier"
+    title = "Fourier"
+    kernels = BasisKernels(features, refresh, adapt, grow)
+
+    @classmethod
+    def label(cls, settings: dict[str, Any]) -> str:
+        return f"O({settings.get('order', 3)}) Fourier"
 
     def __init__(self, order: int = 3, state_bounds=None) -> None:
         super().__init__(state_bounds)

@@ -27,12 +27,12 @@ Eq. 14's form, state scaling, the new weight, and the order of clustering and TD
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit
 
-from okbc.bases.base import Basis, grow_rows
+from okbc.bases.base import Basis, BasisKernels, grow_rows
 from okbc.validation import check_choice, check_in_range, check_int
 
 COVARIANCE_RULES = ("paper", "average")
@@ -43,9 +43,23 @@ UPDATE_ORDERS = ("cluster_first", "td_first")
 MIN_VARIANCE = 1e-12
 
 
+class ClusterState(NamedTuple):
+    """The basis's state, by field. The kernels receive it as a plain tuple (a NamedTuple costs
+    about 1.5 microseconds per call from Python) and read it through the indices below."""
+
+    constants: np.ndarray  # one element of dtype CONSTANT_FIELDS
+    initial_variance: np.ndarray  # diag(Sigma_0), scaled units, (n_dims,)
+    mu: np.ndarray  # centroids, (capacity, n_dims)
+    variance: np.ndarray  # diagonal covariances, (capacity, n_dims)
+    counts: np.ndarray  # n_{j,m}, (capacity, n_actions)
+    totals: np.ndarray  # nu_j = sum_m n_{j,m}, (capacity,)
+
+
+CONSTANTS, INITIAL_VARIANCE, MU, VARIANCE, COUNTS, TOTALS = range(len(ClusterState._fields))
+LEARNED = ("mu", "variance", "counts", "totals")  # what save() stores; the rest is rebuilt
+
 # The kernels' constants, a one-element structured array (fast to pass from Python to numba).
-# The state tuple is (constants, initial_variance, mu, variance, counts, totals).
-CONSTANTS = np.dtype(
+CONSTANT_FIELDS = np.dtype(
     [
         ("k_min", np.float64),
         ("eta", np.float64),
@@ -75,7 +89,7 @@ def basis_functions(state, first, last, s, phi):
     One loop here rather than a helper per cluster: a call that takes arrays costs reference
     counting, several times the kernel itself.
     """
-    _, _, mu, variance, counts, totals = state
+    mu, variance, counts, totals = state[MU], state[VARIANCE], state[COUNTS], state[TOTALS]
     for j in range(first, last):
         k_s = state_kernel(s, mu, variance, j)
         for a in range(phi.shape[1]):
@@ -95,10 +109,10 @@ def refresh(state, j, s, phi):
 @njit(cache=True)
 def create_cluster(state, k, s, a):
     """A new prototype at the visited pair: mu_k = s, Sigma_k = Sigma_0, p_{k,a} = p_0."""
-    constants, initial_variance, mu, variance, counts, totals = state
-    c = constants[0]
+    c = state[CONSTANTS][0]
+    mu, counts, totals = state[MU], state[COUNTS], state[TOTALS]
     mu[k] = s
-    variance[k] = initial_variance
+    state[VARIANCE][k] = state[INITIAL_VARIANCE]
     counts[k] = c.other_count
     counts[k, a] = c.created_count
     totals[k] = counts[k].sum()
@@ -107,8 +121,8 @@ def create_cluster(state, k, s, a):
 @njit(cache=True)
 def adapt_winner(state, j, s, a, kernel_value):
     """Eqs. 13-15 for the winning cluster j and the pair (s, a) with K(x, m_j) = kernel_value."""
-    constants, _, mu, variance, counts, totals = state
-    c = constants[0]
+    c = state[CONSTANTS][0]
+    mu, variance, counts, totals = state[MU], state[VARIANCE], state[COUNTS], state[TOTALS]
     rate = c.eta * kernel_value
     for d in range(s.shape[0]):
         mu[j, d] += rate * (s[d] - mu[j, d])  # Eq. 13
@@ -123,9 +137,10 @@ def adapt_winner(state, j, s, a, kernel_value):
 
 
 @njit(cache=True)
-def observe(state, n, s, a, phi_s):
-    """One step of the online clustering for x = (s, a); phi_s[j, a] is K(x, m_j)."""
-    c = state[0][0]
+def adapt(state, n, s, a, phi_s, td_error):
+    """One step of the online clustering for x = (s, a); phi_s[j, a] is K(x, m_j). The paper's
+    clustering ignores the TD error."""
+    c = state[CONSTANTS][0]
     winner, best = -1, -1.0
     for j in range(n):  # Eq. 12
         if phi_s[j, a] > best:
@@ -139,14 +154,13 @@ def observe(state, n, s, a, phi_s):
 
 @njit(cache=True)
 def grow(state, capacity):
-    constants, initial_variance, mu, variance, counts, totals = state
     return (
-        constants,
-        initial_variance,
-        grow_rows(mu, capacity, 0.0),
-        grow_rows(variance, capacity, 1.0),
-        grow_rows(counts, capacity, 1.0),
-        grow_rows(totals, capacity, 1.0),
+        state[CONSTANTS],
+        state[INITIAL_VARIANCE],
+        grow_rows(state[MU], capacity, 0.0),
+        grow_rows(state[VARIANCE], capacity, 1.0),
+        grow_rows(state[COUNTS], capacity, 1.0),
+        grow_rows(state[TOTALS], capacity, 1.0),
     )
 
 
@@ -193,6 +207,8 @@ class KernelClustering(Basis):
     """
 
     default_alpha = 0.05  # the paper's "about 0.05"
+    name = "kernel_clustering"
+    title = "kernel clustering"
 
     def __init__(
         self,
@@ -234,7 +250,7 @@ class KernelClustering(Basis):
         )
         self.initial_capacity = check_int("initial_capacity", initial_capacity, 1)
 
-    kernels = (features, refresh, observe, grow)
+    kernels = BasisKernels(features, refresh, adapt, grow)
 
     def _allocate(self) -> None:
         if np.size(self.sigma0) not in (1, self.n_dims):
@@ -246,7 +262,7 @@ class KernelClustering(Basis):
         total = 1.0 / p if self.prior_count is None else float(self.prior_count)
         other = (1.0 - p) * total / (m - 1) if m > 1 else 0.0
         created = p * total if m > 1 else total
-        constants = np.zeros(1, dtype=CONSTANTS)
+        constants = np.zeros(1, dtype=CONSTANT_FIELDS)
         constants["k_min"] = self.k_min
         constants["eta"] = self.eta
         constants["created_count"] = created
@@ -255,19 +271,37 @@ class KernelClustering(Basis):
         constants["max_clusters"] = self.max_features
         cap = min(self.initial_capacity, self.max_features)
         d = self.n_dims
-        self.state = (
-            constants,
-            np.ascontiguousarray(sigma**2),
-            np.zeros((cap, d)),
-            np.ones((cap, d)),
-            np.ones((cap, m)),
-            np.ones(cap),
+        self.state = tuple(
+            ClusterState(
+                constants=constants,
+                initial_variance=np.ascontiguousarray(sigma**2),
+                mu=np.zeros((cap, d)),
+                variance=np.ones((cap, d)),
+                counts=np.ones((cap, m)),
+                totals=np.ones(cap),
+            )
         )
         self.n_features = 0
 
     @property
+    def named_state(self) -> ClusterState:
+        return ClusterState(*self.state)
+
+    @property
     def capacity(self) -> int:
-        return self.state[2].shape[0]
+        return self.state[MU].shape[0]
+
+    def limit(self, max_features: int) -> None:
+        """Create no cluster past ``max_features`` (sets ``max_clusters``); at the cap, pairs
+        adapt the winner instead."""
+        if self.n_features > max_features:
+            raise ValueError(
+                f"this basis already has {self.n_features} clusters, more than "
+                f"max_features={max_features}"
+            )
+        if self.max_features > max_features:
+            self.max_clusters = max_features
+            self.state[CONSTANTS]["max_clusters"] = max_features
 
     @property
     def max_features(self) -> int:
@@ -278,17 +312,18 @@ class KernelClustering(Basis):
     @property
     def centroids(self) -> np.ndarray:
         """mu_j of every cluster, in observation units, shape (n_clusters, n_dims)."""
-        return self.lo + self.state[2][: self.n_features] * self.width
+        return self.lo + self.state[MU][: self.n_features] * self.width
 
     @property
     def variances(self) -> np.ndarray:
         """Diagonal of Sigma_j of every cluster, in observation units squared."""
-        return self.state[3][: self.n_features] * self.width**2
+        return self.state[VARIANCE][: self.n_features] * self.width**2
 
     @property
     def action_probabilities(self) -> np.ndarray:
         """p_j of every cluster, shape (n_clusters, n_actions)."""
-        counts, totals = self.state[4][: self.n_features], self.state[5][: self.n_features]
+        state = self.named_state
+        counts, totals = state.counts[: self.n_features], state.totals[: self.n_features]
         return counts / totals[:, None]
 
     # -- plain data ----------------------------------------------------------------------------
@@ -311,11 +346,10 @@ class KernelClustering(Basis):
         }
 
     def arrays(self) -> dict[str, np.ndarray]:
-        _, _, mu, variance, counts, totals = self.state
-        return {"mu": mu, "variance": variance, "counts": counts, "totals": totals}
+        state = self.named_state._asdict()
+        return {k: state[k] for k in LEARNED}
 
     def set_state(self, arrays: dict[str, np.ndarray], n_features: int) -> None:
-        names = ("mu", "variance", "counts", "totals")
-        learned = tuple(np.ascontiguousarray(arrays[k], dtype=np.float64) for k in names)
-        self.state = (*self.state[:2], *learned)
+        learned = {k: np.ascontiguousarray(arrays[k], dtype=np.float64) for k in LEARNED}
+        self.state = tuple(self.named_state._replace(**learned))
         self.n_features = int(n_features)

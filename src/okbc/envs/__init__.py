@@ -17,6 +17,7 @@ from okbc.envs.cartpole import CartPole
 from okbc.envs.mountain_car import MountainCar
 
 __all__ = [
+    "ENV_IDS",
     "RLGLUE_MAX_STEPS",
     "TASKS",
     "VARIANTS",
@@ -39,34 +40,41 @@ TASKS: dict[str, type[OkbcEnv]] = {
 # forever. Experiments set their own.
 RLGLUE_MAX_STEPS = 10_000
 
-# (id, class, Gymnasium's max_episode_steps, Gymnasium's reward_threshold)
-_GYMNASIUM_IDS = (
-    ("okbc/MountainCar-v0", "MountainCar", 200, -110.0),
-    ("okbc/CartPole-v1", "CartPole", 500, 475.0),
-    ("okbc/Acrobot-v1", "Acrobot", 500, -100.0),
-)
-_RLGLUE_IDS = (
-    ("okbc/MountainCar-RLGlue-v0", "MountainCar"),
-    ("okbc/CartPole-RLGlue-v0", "CartPole"),
-    ("okbc/Acrobot-RLGlue-v0", "Acrobot"),
-)
+# The registered ids, one per (task, variant): the Gymnasium ones with Gymnasium's
+# max_episode_steps and reward_threshold, the RL-Glue ones with okbc's step cap and no limit.
+ENV_IDS: dict[tuple[str, str], str] = {
+    ("mountain_car", "gymnasium"): "okbc/MountainCar-v0",
+    ("cartpole", "gymnasium"): "okbc/CartPole-v1",
+    ("acrobot", "gymnasium"): "okbc/Acrobot-v1",
+    ("mountain_car", "rlglue"): "okbc/MountainCar-RLGlue-v0",
+    ("cartpole", "rlglue"): "okbc/CartPole-RLGlue-v0",
+    ("acrobot", "rlglue"): "okbc/Acrobot-RLGlue-v0",
+}
+_GYMNASIUM_LIMITS = {  # (max_episode_steps, reward_threshold), as Gymnasium registers them
+    "mountain_car": (200, -110.0),
+    "cartpole": (500, 475.0),
+    "acrobot": (500, -100.0),
+}
 
 
 def register_envs() -> None:
     """Register okbc's six ids with Gymnasium (done once by ``import okbc``)."""
-    for env_id, cls, max_episode_steps, reward_threshold in _GYMNASIUM_IDS:
-        if env_id not in gym.registry:
+    for (task, variant), env_id in ENV_IDS.items():
+        if env_id in gym.registry:
+            continue
+        entry_point = f"okbc.envs:{TASKS[task].__name__}"
+        if variant == "gymnasium":
+            max_episode_steps, reward_threshold = _GYMNASIUM_LIMITS[task]
             gym.register(
                 env_id,
-                entry_point=f"okbc.envs:{cls}",
+                entry_point=entry_point,
                 max_episode_steps=max_episode_steps,
                 reward_threshold=reward_threshold,
             )
-    for env_id, cls in _RLGLUE_IDS:
-        if env_id not in gym.registry:
+        else:
             gym.register(
                 env_id,
-                entry_point=f"okbc.envs:{cls}",
+                entry_point=entry_point,
                 kwargs={"variant": "rlglue", "max_steps": RLGLUE_MAX_STEPS},
             )
 

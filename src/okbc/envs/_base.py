@@ -111,6 +111,9 @@ class OkbcEnv(gym.Env):
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
+    #: (low, high) per observation dimension that okbc's experiments scale states by when the
+    #: observation space is unbounded (``None``: the space's own bounds)
+    state_bounds: ClassVar[list[list[float]] | None] = None
 
     compiled_task: CompiledTask
     _obs_dtype: type

@@ -25,6 +25,7 @@ states needs ``state_bounds`` here.
 from __future__ import annotations
 
 import math
+from typing import ClassVar
 
 import numpy as np
 from gymnasium import spaces
@@ -116,6 +117,14 @@ class CartPole(OkbcEnv):
         ``variant="rlglue"`` only: +1 per step as the paper states (``None`` means
         ``"paper"``), or RL-Library's 0 per step and -1 on failure.
     """
+
+    # Velocities are unbounded: RL-Library's task-spec ranges for (x, x_dot, theta, theta_dot).
+    state_bounds: ClassVar[list[list[float]]] = [
+        [-2.4, 2.4],
+        [-6.0, 6.0],
+        [-THETA_THRESHOLD_RLGLUE, THETA_THRESHOLD_RLGLUE],
+        [-6.0, 6.0],
+    ]
 
     def __init__(
         self,

@@ -1,8 +1,10 @@
-"""An experiment: task, basis, agent settings, episodes, runs and seed, checked before any work.
+"""An experiment: task, basis, learner, settings, episodes, runs and seed, checked before any work.
 
 Settings are one flat mapping of names to values; each name belongs to exactly one of the task,
-the basis or the agent (``okbc info`` lists them), so ``--set alpha=0.1`` and ``--set k_min=0.4``
-need no prefix. Everything is validated by building the task, the basis and the agent once.
+the basis or the learner (``okbc info`` lists them), so ``--set alpha=0.1`` and
+``--set k_min=0.4`` need no prefix. Everything is validated by building the task, the basis and
+the agent once. Tasks, bases and learners come from their registries (``okbc.envs.TASKS``,
+``okbc.bases.BASES``, ``okbc.agents.LEARNERS``).
 """
 
 from __future__ import annotations
@@ -10,55 +12,54 @@ from __future__ import annotations
 import dataclasses
 import inspect
 import json
-import math
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
-from okbc.agents import SarsaLambda
+from okbc.agents import LEARNERS, LinearAgent
+from okbc.agents.base import NOT_SETTINGS
 from okbc.bases import BASES
-from okbc.envs import TASKS, VARIANTS
+from okbc.envs import ENV_IDS, TASKS, VARIANTS
 from okbc.validation import check_choice, check_int, check_keys
 
-# Gymnasium ids of each task variant; the RL-Glue ones carry okbc's step cap, not a TimeLimit.
-ENV_IDS = {
-    ("mountain_car", "gymnasium"): "okbc/MountainCar-v0",
-    ("cartpole", "gymnasium"): "okbc/CartPole-v1",
-    ("acrobot", "gymnasium"): "okbc/Acrobot-v1",
-    ("mountain_car", "rlglue"): "okbc/MountainCar-RLGlue-v0",
-    ("cartpole", "rlglue"): "okbc/CartPole-RLGlue-v0",
-    ("acrobot", "rlglue"): "okbc/Acrobot-RLGlue-v0",
-}
-# Cart-Pole's velocities are unbounded; these are RL-Library's task-spec ranges (x, x_dot,
-# theta, theta_dot), used to scale states unless state_bounds is set.
-DEFAULT_STATE_BOUNDS = {
-    "cartpole": [[-2.4, 2.4], [-6.0, 6.0], [-math.radians(12), math.radians(12)], [-6.0, 6.0]]
-}
-_NOT_SETTINGS = {"self", "env", "basis", "seed", "path", "variant", "render_mode"}
+# Constructor arguments of tasks and bases that are not experiment settings.
+_NOT_TASK_OR_BASIS_SETTINGS = frozenset({"self", "variant", "render_mode"})
+OWNERS = ("task", "basis", "learner")
+DEFAULT_LEARNER = "sarsa_lambda"
 
 
-def _parameters(callable_) -> dict[str, Any]:
-    """Constructor parameters (name -> default) that an experiment may set."""
+def parameters(callable_) -> dict[str, Any]:
+    """Constructor parameters (name -> default) of a task, basis or learner that an experiment
+    may set."""
+    skip = NOT_SETTINGS | _NOT_TASK_OR_BASIS_SETTINGS
     signature = inspect.signature(callable_)
     return {
         name: p.default
         for name, p in signature.parameters.items()
-        if name not in _NOT_SETTINGS and p.kind is p.POSITIONAL_OR_KEYWORD
+        if name not in skip and p.kind is p.POSITIONAL_OR_KEYWORD
     }
 
 
-def setting_owners(task: str, basis: str) -> dict[str, str]:
-    """Which of "task", "basis" or "agent" each settable name belongs to."""
-    owners = {name: "task" for name in _parameters(TASKS[task])}
-    owners.update({name: "basis" for name in _parameters(BASES[basis])})
-    owners.update({name: "agent" for name in _parameters(SarsaLambda)})
-    return owners
+def _classes(task: str, basis: str, learner: str) -> dict[str, Any]:
+    return {"task": TASKS[task], "basis": BASES[basis], "learner": LEARNERS[learner]}
 
 
-def setting_defaults(task: str, basis: str) -> dict[str, Any]:
+def setting_owners(task: str, basis: str, learner: str = DEFAULT_LEARNER) -> dict[str, str]:
+    """Which of "task", "basis" or "learner" each settable name belongs to."""
+    return {
+        name: owner
+        for owner, cls in _classes(task, basis, learner).items()
+        for name in parameters(cls)
+    }
+
+
+def setting_defaults(task: str, basis: str, learner: str = DEFAULT_LEARNER) -> dict[str, Any]:
     """Every settable name's default (the constructors' defaults)."""
-    return {**_parameters(TASKS[task]), **_parameters(BASES[basis]), **_parameters(SarsaLambda)}
+    defaults: dict[str, Any] = {}
+    for cls in _classes(task, basis, learner).values():
+        defaults.update(parameters(cls))
+    return defaults
 
 
 @dataclasses.dataclass(frozen=True)
@@ -67,6 +68,7 @@ class Experiment:
 
     task: str
     basis: str
+    learner: str = DEFAULT_LEARNER
     variant: str = "rlglue"
     settings: dict[str, Any] = dataclasses.field(default_factory=dict)
     episodes: int = 100
@@ -77,56 +79,61 @@ class Experiment:
     def __post_init__(self) -> None:
         check_choice("task", self.task, tuple(TASKS))
         check_choice("basis", self.basis, tuple(BASES))
+        check_choice("learner", self.learner, tuple(LEARNERS))
         check_choice("variant", self.variant, VARIANTS)
         check_int("episodes", self.episodes, 1)
         check_int("runs", self.runs, 1)
         check_int("seed", self.seed, 0)
-        owners = setting_owners(self.task, self.basis)
+        if not isinstance(self.settings, dict):
+            raise TypeError(f"settings must be a table of name = value, got {self.settings!r}")
+        owners = setting_owners(self.task, self.basis, self.learner)
         unknown = sorted(set(self.settings) - set(owners))
         if unknown:
             raise ValueError(
-                f"unknown setting {unknown[0]!r} for task {self.task!r} with basis "
-                f"{self.basis!r}; allowed: {', '.join(sorted(owners))}"
+                f"unknown setting {unknown[0]!r} for task {self.task!r}, basis {self.basis!r} "
+                f"and learner {self.learner!r}; allowed: {', '.join(sorted(owners))}"
             )
         json.dumps(self.settings)  # settings must be plain data: they go into config.json
         self.build(0)  # every value checked by the classes themselves, before any run
 
     @property
     def name(self) -> str:
-        return self.label or f"{self.task}-{self.variant}-{self.basis}"
+        learner = "" if self.learner == DEFAULT_LEARNER else f"-{self.learner}"
+        return self.label or f"{self.task}-{self.variant}-{self.basis}{learner}"
 
-    def split_settings(self) -> tuple[dict, dict, dict]:
-        owners = setting_owners(self.task, self.basis)
-        parts: dict[str, dict] = {"task": {}, "basis": {}, "agent": {}}
+    def split_settings(self) -> dict[str, dict[str, Any]]:
+        """The settings by owner: ``{"task": ..., "basis": ..., "learner": ...}``."""
+        owners = setting_owners(self.task, self.basis, self.learner)
+        parts: dict[str, dict] = {owner: {} for owner in OWNERS}
         for name, value in self.settings.items():
             parts[owners[name]][name] = value
-        if "state_bounds" not in parts["basis"] and self.task in DEFAULT_STATE_BOUNDS:
-            parts["basis"]["state_bounds"] = DEFAULT_STATE_BOUNDS[self.task]
-        return parts["task"], parts["basis"], parts["agent"]
+        bounds = TASKS[self.task].state_bounds
+        if "state_bounds" not in parts["basis"] and bounds is not None:
+            parts["basis"]["state_bounds"] = bounds
+        return parts
 
     def run_seed(self, run: int) -> int:
         """Independent seed of run ``run``, spawned from the experiment's seed."""
         child = np.random.SeedSequence(self.seed).spawn(self.runs)[run]
         return int(child.generate_state(1)[0])
 
-    def build(self, run: int) -> SarsaLambda:
+    def build(self, run: int) -> LinearAgent:
         """The agent of run ``run``, with its environment and basis, ready to learn."""
-        task_settings, basis_settings, agent_settings = self.split_settings()
-        env = gym.make(ENV_IDS[self.task, self.variant], **task_settings)
-        basis = BASES[self.basis](**basis_settings)
-        return SarsaLambda(env, basis, seed=self.run_seed(run), **agent_settings)
+        parts = self.split_settings()
+        env = gym.make(ENV_IDS[self.task, self.variant], **parts["task"])
+        basis = BASES[self.basis](**parts["basis"])
+        return LEARNERS[self.learner](env, basis, seed=self.run_seed(run), **parts["learner"])
 
     def resolved_settings(self) -> dict[str, dict[str, Any]]:
-        """Every setting the runs use, defaults included: task, basis and agent."""
+        """Every setting the runs use, defaults included: task, basis and learner."""
         agent = self.build(0)
         raw = agent.env.unwrapped
-        task = {name: getattr(raw, name) for name in _parameters(TASKS[self.task])}
+        task = {name: getattr(raw, name) for name in parameters(TASKS[self.task])}
         task.update(
             env_id=ENV_IDS[self.task, self.variant], time_limit=agent.env.spec.max_episode_steps
         )
-        names = [n for n in _parameters(SarsaLambda) if n != "alpha"]
-        agent_settings = {"alpha": agent.alpha, **{n: getattr(agent, n) for n in names}}
-        return {"task": task, "basis": agent.basis.get_params(), "agent": agent_settings}
+        learner = {name: getattr(agent, name) for name in agent.parameter_names()}
+        return {"task": task, "basis": agent.basis.get_params(), "learner": learner}
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -5,12 +5,12 @@ Folder layout::
     OUT/config.json              the experiment, every setting it resolves to (defaults
                                  included), okbc's version and source revision
     OUT/runs/run-0003.csv        per-episode records of run 3, written when the run ends
-    OUT/runs/run-0003.agent.npz  the agent at the end of run 3 (SarsaLambda.load reads it)
+    OUT/runs/run-0003.agent.npz  the agent at the end of run 3 (okbc.agents.load reads it)
     OUT/episodes.csv             all runs' records, written when every run has ended
 
 A run whose TD error diverges (:class:`okbc.agents.DivergenceError`) is a result, not a crash:
-its CSV keeps the episodes it completed, and the rest have ``nan`` steps, return and basis
-size; statistics count it as diverged and leave it out (see :mod:`okbc.experiments.results`).
+its CSV keeps the episodes it completed, and the rest have ``nan`` records; statistics count
+it as diverged (see :mod:`okbc.experiments.results`).
 
 Every file is written to a temporary name and renamed. Running the same experiment into the
 same folder again skips the runs that have their CSV and completes the rest; each run depends
@@ -37,9 +37,12 @@ import numpy as np
 import okbc
 from okbc._io import atomic_write_text, remove_stale_temporaries
 from okbc.agents import DivergenceError
+from okbc.agents.base import RECORD_KEYS
 from okbc.experiments.config import Experiment
 
-COLUMNS = ("run", "episode", "steps", "return", "basis_size", "seconds")
+COLUMNS = ("run", *RECORD_KEYS)
+# Columns written as integers (``nan`` once a run has diverged); the rest as floats.
+_INTEGER_COLUMNS = frozenset({"run", "episode", "steps", "basis_size"})
 CHUNKS = 20  # progress reports per run
 
 
@@ -80,25 +83,20 @@ def read_run(path: Path, episodes: int) -> dict[str, np.ndarray] | None:
         return None
 
 
-def _count(value: float) -> str:
-    return "nan" if np.isnan(value) else str(int(value))
+def _cell(column: str, value: float) -> str:
+    if np.isnan(value):
+        return "nan"
+    return str(int(value)) if column in _INTEGER_COLUMNS else repr(float(value))
 
 
 def records_csv(run: int, records: dict[str, np.ndarray]) -> str:
+    """One run's records (keyed by :data:`RECORD_KEYS`) as CSV text with :data:`COLUMNS`."""
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(COLUMNS)
-    for i in range(len(records["steps"])):
-        writer.writerow(
-            [
-                run,
-                int(records["episode"][i]),
-                _count(records["steps"][i]),
-                repr(float(records["return"][i])),
-                _count(records["basis_size"][i]),
-                f"{records['seconds'][i]:.6f}",
-            ]
-        )
+    rows = {"run": np.full(len(records["episode"]), run), **records}
+    for i in range(len(records["episode"])):
+        writer.writerow([_cell(c, rows[c][i]) for c in COLUMNS])
     return buffer.getvalue()
 
 
@@ -122,8 +120,9 @@ def learn_run(experiment: dict, run: int, progress=None):
         if progress is not None and (len(unreported) == every or episode == exp.episodes - 1):
             progress.put((run, len(unreported), sum(unreported)))
             unreported = []
-    names = ("episode", "steps", "return", "basis_size", "seconds")
-    merged = {k: np.concatenate([p[k] for p in parts]) if parts else np.zeros(0) for k in names}
+    merged = {
+        k: np.concatenate([p[k] for p in parts]) if parts else np.zeros(0) for k in RECORD_KEYS
+    }
     missing = exp.episodes - len(parts)
     if missing:
         merged = _pad_diverged(merged, missing)
@@ -133,7 +132,7 @@ def learn_run(experiment: dict, run: int, progress=None):
 
 
 def _pad_diverged(records: dict[str, np.ndarray], missing: int) -> dict[str, np.ndarray]:
-    start = len(records["steps"])
+    start = len(records["episode"])
     pad = {"episode": np.arange(start, start + missing), "seconds": np.zeros(missing)}
     return {
         k: np.concatenate([v, pad.get(k, np.full(missing, np.nan))]) for k, v in records.items()

@@ -49,7 +49,14 @@ import numpy as np
 
 from okbc._io import atomic_write_text
 from okbc.experiments.config import Experiment, setting_defaults
-from okbc.experiments.runner import Progress, claim_folder, learn_run, read_run, records_csv
+from okbc.experiments.runner import (
+    COLUMNS,
+    Progress,
+    claim_folder,
+    learn_run,
+    read_run,
+    records_csv,
+)
 from okbc.validation import check_keys
 
 FINAL_EPISODES = 10
@@ -186,7 +193,8 @@ def run_sweep(
 
 def _finished(out: Path, unit: Unit, text: str, progress: Progress) -> None:
     _save(out, unit, text)
-    steps = int(np.nansum([float(row.split(",")[2]) for row in text.splitlines()[1:]]))
+    column = COLUMNS.index("steps")
+    steps = int(np.nansum([float(row.split(",")[column]) for row in text.splitlines()[1:]]))
     progress.update(episodes=unit.experiment.episodes, steps=steps, runs=1)
 
 
@@ -244,7 +252,8 @@ def unit_scores(sweep: Sweep, out: Path) -> list[dict[str, Any]]:
     rows = []
     swept = sweep.swept
     units = sweep.units()
-    defaults = setting_defaults(units[0].experiment.task, units[0].experiment.basis)
+    first = units[0].experiment
+    defaults = setting_defaults(first.task, first.basis, first.learner)
     for unit in units:
         records = read_run(unit_csv(out, unit), unit.experiment.episodes)
         if records is None:

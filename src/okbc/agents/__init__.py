@@ -6,9 +6,11 @@ a learner is one module plus one entry here (the contract: :mod:`okbc.agents.bas
 
 from okbc.agents.base import DivergenceError, LinearAgent
 from okbc.agents.sarsa_lambda import SarsaLambda
+from okbc.agents.true_online_sarsa import TrueOnlineSarsaLambda
 
 LEARNERS: dict[str, type[LinearAgent]] = {
     SarsaLambda.name: SarsaLambda,
+    TrueOnlineSarsaLambda.name: TrueOnlineSarsaLambda,
 }
 
 
@@ -17,4 +19,11 @@ def load(path, env=None) -> LinearAgent:
     return LinearAgent.load(path, env=env)
 
 
-__all__ = ["LEARNERS", "DivergenceError", "LinearAgent", "SarsaLambda", "load"]
+__all__ = [
+    "LEARNERS",
+    "DivergenceError",
+    "LinearAgent",
+    "SarsaLambda",
+    "TrueOnlineSarsaLambda",
+    "load",
+]

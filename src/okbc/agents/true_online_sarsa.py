@@ -1,0 +1,124 @@
+"""True online SARSA(lambda) (van Seijen, Mahmood, Pilarski, Machado & Sutton, JMLR 2016).
+
+Dutch traces and the Q_old correction make the online updates equal, at every step, to the
+forward view's lambda-return; the modern default for linear control (Sutton & Barto 2018,
+Section 12.8). Per transition, with Q = w . phi(s, a), Q' = w . phi(s', a') (0 at a terminal
+state) and per-feature step sizes alpha_i = alpha * scale_i (Fourier's 1/||c||, else 1)::
+
+    delta = r + gamma Q' - Q
+    e     = gamma lambda e + phi - gamma lambda (sum_j alpha_j e_j phi_j) phi
+    w_i  += alpha_i (delta + Q - Q_old) e_i - alpha_i (Q - Q_old) phi_i
+    Q_old = Q'
+
+This is the paper's Algorithm with a vector step size moved out of the trace (e here is the
+paper's trace divided by the step sizes), computed as
+``w_i += alpha_i delta e_i + alpha_i (Q - Q_old)(e_i - phi_i)``: with lambda = 0 the trace is
+phi exactly and the update is SARSA(0)'s, bit for bit. Traces and Q_old start at 0 in every
+episode; a feature the basis creates starts with trace 0, and after the basis changes Q_old
+still holds the value computed before the change.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+from numba import njit
+
+from okbc.agents._kernels import LearnerKernels, q_value
+from okbc.agents.base import LinearAgent, resolve_alpha
+from okbc.bases import Basis
+from okbc.bases.base import grow_rows
+from okbc.validation import check_in_range
+
+
+@njit(cache=True)
+def begin(arrays, settings):
+    e, q_old = arrays
+    e[:] = 0.0
+    q_old[0] = 0.0
+
+
+@njit(cache=True)
+def update(arrays, w, scale, phi_s, a, phi_next, a_next, n, reward, terminated, settings):
+    e, q_old = arrays
+    p = settings[0]
+    q = q_value(phi_s, n, w, a)
+    q_next = 0.0 if terminated else q_value(phi_next, n, w, a_next)
+    target = reward if terminated else reward + p.gamma * q_next
+    delta = target - q
+    decay = p.gamma * p.lam
+    dot = 0.0  # sum_j alpha_j e_j phi_j, with the traces before this step
+    for f in range(n):
+        dot += scale[f] * e[f] * phi_s[f, a]
+    dutch = decay * p.alpha * dot
+    step = p.alpha * delta
+    correction = p.alpha * (q - q_old[0])
+    for f in range(n):
+        feature = phi_s[f, a]
+        e[f] = decay * e[f] + feature - dutch * feature
+        w[f] += step * scale[f] * e[f] + correction * scale[f] * (e[f] - feature)
+    q_old[0] = q_next
+    return delta
+
+
+@njit(cache=True)
+def grow(arrays, capacity):
+    e, q_old = arrays
+    return grow_rows(e, capacity, 0.0), q_old
+
+
+@njit(cache=True)
+def exploration(arrays, settings):
+    return settings[0].epsilon
+
+
+class TrueOnlineSarsaLambda(LinearAgent):
+    """True online SARSA(lambda) with dutch traces, over ``basis``.
+
+    Parameters
+    ----------
+    env : gymnasium.Env or None
+        1-D Box observations, Discrete actions. ``None`` only when loading for ``predict``.
+    basis : okbc.bases.Basis
+        The features; a growing basis grows the weights and traces with it.
+    alpha : float > 0 or None, default None
+        Step size; ``None`` takes the basis's ``default_alpha``.
+    gamma : float in [0, 1], default 1.0
+        Discount.
+    lam : float in [0, 1], default 0.9
+        Trace decay; 0 gives SARSA(0).
+    epsilon : float in [0, 1], default 0.0
+        Exploration; ties are always broken at random.
+    seed : int or None
+        Seeds the environment's first reset and the agent's own generator.
+    path : {"auto", "compiled", "generic"}, default "auto"
+        ``"auto"`` compiles whenever the environment allows it.
+    """
+
+    name = "true_online_sarsa_lambda"
+    title = "true online SARSA(λ)"
+    kernels = LearnerKernels(begin, update, grow, exploration)
+    settings_fields = (("alpha", np.float64), ("lam", np.float64), ("epsilon", np.float64))
+    array_names = ("e", "q_old")
+
+    def __init__(
+        self,
+        env: gym.Env | None,
+        basis: Basis,
+        alpha: float | None = None,
+        gamma: float = 1.0,
+        lam: float = 0.9,
+        epsilon: float = 0.0,
+        seed: int | None = None,
+        path: str = "auto",
+    ) -> None:
+        self.alpha = resolve_alpha(alpha, basis)
+        self.lam = check_in_range("lam", lam, 0.0, 1.0)
+        self.epsilon = check_in_range("epsilon", epsilon, 0.0, 1.0)
+        super().__init__(env, basis, gamma=gamma, seed=seed, path=path)
+
+    def learner_settings(self) -> dict:
+        return {"alpha": self.alpha, "lam": self.lam, "epsilon": self.epsilon}
+
+    def new_arrays(self, capacity: int) -> dict[str, np.ndarray]:
+        return {"e": np.zeros(capacity), "q_old": np.zeros(1)}

@@ -5,12 +5,14 @@ a learner is one module plus one entry here (the contract: :mod:`okbc.agents.bas
 """
 
 from okbc.agents.base import DivergenceError, LinearAgent
+from okbc.agents.online_lspi import OnlineLSPI
 from okbc.agents.sarsa_lambda import SarsaLambda
 from okbc.agents.true_online_sarsa import TrueOnlineSarsaLambda
 
 LEARNERS: dict[str, type[LinearAgent]] = {
     SarsaLambda.name: SarsaLambda,
     TrueOnlineSarsaLambda.name: TrueOnlineSarsaLambda,
+    OnlineLSPI.name: OnlineLSPI,
 }
 
 
@@ -23,6 +25,7 @@ __all__ = [
     "LEARNERS",
     "DivergenceError",
     "LinearAgent",
+    "OnlineLSPI",
     "SarsaLambda",
     "TrueOnlineSarsaLambda",
     "load",

@@ -76,7 +76,7 @@ class LearnerKernels(NamedTuple):
         ``scale``) and the learner's arrays; returns the TD error. ``phi_s[:, a]`` is
         phi(s, a), ``phi_next[:, a_next]`` is phi(s', a'); when ``terminated`` there is no
         s' (``a_next`` is -1) and nothing to bootstrap from.
-    ``grow(arrays, capacity) -> arrays``
+    ``grow(arrays, capacity, settings) -> arrays``
         The same arrays with room for ``capacity`` features (new entries start as for a new
         feature: zero traces, zero statistics).
     ``exploration(arrays, settings) -> float``
@@ -243,7 +243,7 @@ def is_full(n, capacity, max_features):
     return n == capacity < max_features
 
 
-def make_room(basis, max_features, w, scale, learner, phi_s, phi_next):
+def make_room(basis, max_features, w, scale, learner, phi_s, phi_next, settings):
     """Double the capacity of the basis and, with it, of every array the agent has.
 
     Returns the new (basis, w, scale, learner, phi_s, phi_next); the caller asks
@@ -254,7 +254,7 @@ def make_room(basis, max_features, w, scale, learner, phi_s, phi_next):
         basis_grow(basis, capacity),
         grow_rows(w, capacity, 0.0),
         grow_rows(scale, capacity, 1.0),
-        learner_grow(learner, capacity),
+        learner_grow(learner, capacity, settings),
         grow_rows(phi_s, capacity, 0.0),
         grow_rows(phi_next, capacity, 0.0),
     )
@@ -287,7 +287,7 @@ def run_episode(
     s = scale_state(obs, lo, width)
     if is_full(n, w.shape[0], max_features):
         basis, w, scale, learner, phi_s, phi_next = make_room(
-            basis, max_features, w, scale, learner, phi_s, phi_next
+            basis, max_features, w, scale, learner, phi_s, phi_next, settings
         )
     a, n = begin_episode(basis, n, w, learner, phi_s, q, s, settings, rng)
     delta = 0.0
@@ -296,7 +296,7 @@ def run_episode(
         s_next = scale_state(task_observe(state), lo, width)
         if is_full(n, w.shape[0], max_features):
             basis, w, scale, learner, phi_s, phi_next = make_room(
-                basis, max_features, w, scale, learner, phi_s, phi_next
+                basis, max_features, w, scale, learner, phi_s, phi_next, settings
             )
         a, n, delta = transition(
             basis,

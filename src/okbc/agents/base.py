@@ -295,7 +295,7 @@ class LinearAgent:
     def _generic_episode(self, obs: np.ndarray, settings: np.ndarray, record) -> bool:
         b, episode, env = self.basis, self._episode, self.env
         s = scale_state(obs, b.lo, b.width)
-        self._make_room()
+        self._make_room(settings)
         a, b.n_features = episode.begin_episode(
             b.state, b.n_features, self.w, self._learner, self._phi[0], self._q, s, settings,
             self._rng,
@@ -304,7 +304,7 @@ class LinearAgent:
         while True:
             obs, reward, terminated, truncated, _ = env.step(int(a))
             s_next = scale_state(np.asarray(obs, dtype=np.float64), b.lo, b.width)
-            self._make_room()
+            self._make_room(settings)
             phi_s, phi_next = self._phi
             a, b.n_features, delta = episode.transition(
                 b.state,
@@ -332,11 +332,11 @@ class LinearAgent:
             s = s_next
             self._phi = (phi_next, phi_s)
 
-    def _make_room(self) -> None:
+    def _make_room(self, settings: np.ndarray) -> None:
         b = self.basis
         if K.is_full(b.n_features, self.w.shape[0], b.max_features):
             b.state, self.w, self.scale, learner, *phi = self._episode.make_room(
-                b.state, b.max_features, self.w, self.scale, self._learner, *self._phi
+                b.state, b.max_features, self.w, self.scale, self._learner, *self._phi, settings
             )
             self._learner = learner
             self._phi = tuple(phi)

@@ -53,7 +53,7 @@ def update(arrays, w, scale, phi_s, a, phi_next, a_next, n, reward, terminated, 
 
 
 @njit(cache=True)
-def grow(arrays, capacity):
+def grow(arrays, capacity, settings):
     return (grow_rows(arrays[0], capacity, 0.0),)
 
 

@@ -62,7 +62,7 @@ def update(arrays, w, scale, phi_s, a, phi_next, a_next, n, reward, terminated, 
 
 
 @njit(cache=True)
-def grow(arrays, capacity):
+def grow(arrays, capacity, settings):
     e, q_old = arrays
     return grow_rows(e, capacity, 0.0), q_old
 

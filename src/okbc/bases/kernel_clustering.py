@@ -302,6 +302,9 @@ class KernelClustering(Basis):
         if self.max_features > max_features:
             self.max_clusters = max_features
             self.state[CONSTANTS]["max_clusters"] = max_features
+            if self.capacity > max_features:
+                learned = {k: v[:max_features].copy() for k, v in self.arrays().items()}
+                self.set_state(learned, self.n_features)
 
     @property
     def max_features(self) -> int:

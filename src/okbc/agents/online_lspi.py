@@ -1,0 +1,203 @@
+"""Online least-squares policy iteration (Buşoniu, Ernst, De Schutter & Babuška, ADPRL 2010).
+
+LSTD-Q's statistics are updated at every transition, for the greedy policy h(s') = argmax_a'
+Q(s', a') of the current weights (LSTD-Q evaluates that policy off-policy)::
+
+    A += phi(s, a) (phi(s, a) - gamma phi(s', h(s')))^T        (phi(s', .) = 0 at a terminal s')
+    b += phi(s, a) r
+
+and every ``solve_every`` transitions the weights are the regularised solution
+``w = (A + regularization I)^-1 b`` (policy improvement: the next greedy actions use them).
+Actions are epsilon-greedy with epsilon = ``epsilon`` * ``epsilon_decay`` ** transitions, the
+exponential decay of Buşoniu et al.; ties are broken at random.
+
+The learner keeps ``(A + regularization I)^-1`` itself (``inverse``), updated by the
+Sherman-Morrison formula at each transition (recursive LSTD, Bradtke & Barto 1996): O(n^2)
+per transition for n features and O(n^2) per solve, instead of O(n^3) per solve, with 8 n^2
+bytes. That is
+still quadratic, so the learner limits the basis to ``max_features`` (1024 by default: 8 MB,
+about a millisecond per transition for a dense basis): a growing basis stops creating features
+there (``KernelClustering``'s ``max_clusters``), and a fixed basis with more is refused.
+
+With a growing basis, A and b grow with it: a new feature's rows and columns of A start at
+zero (its block of the inverse at 1 / regularization), as if it had been zero at every earlier
+transition, so the regulariser holds its weight at 0 until transitions that see it accumulate;
+earlier transitions keep counting, evaluated for the greedy policy of their time. The weight a
+growing basis gives a new feature (``new_weight``) lasts until the next solve.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+from numba import njit
+
+from okbc.agents._kernels import LearnerKernels, q_value
+from okbc.agents.base import LinearAgent
+from okbc.bases import Basis
+from okbc.bases.base import grow_rows
+from okbc.validation import check_in_range, check_int
+
+
+@njit(cache=True)
+def begin(arrays, settings):
+    pass  # LSTD-Q(0): no traces
+
+
+@njit(cache=True)
+def greedy(phi, n, w):
+    """(argmax_a Q(s, a), its value); the first of equals."""
+    best_action, best = 0, q_value(phi, n, w, 0)
+    for a in range(1, phi.shape[1]):
+        value = q_value(phi, n, w, a)
+        if value > best:
+            best_action, best = a, value
+    return best_action, best
+
+
+@njit(cache=True)
+def update(arrays, w, scale, phi_s, a, phi_next, a_next, n, reward, terminated, settings):
+    inverse, b, transitions = arrays
+    p = settings[0]
+    q = q_value(phi_s, n, w, a)
+    h, q_next = (0, 0.0) if terminated else greedy(phi_next, n, w)
+    delta = reward + p.gamma * q_next - q
+    # A += u v^T, u = phi(s, a), v = u - gamma phi(s', h(s')): A^-1 by Sherman-Morrison
+    active = np.empty(n, dtype=np.int64)  # the features where u is not zero
+    k = 0
+    for j in range(n):
+        if phi_s[j, a] != 0.0:
+            active[k] = j
+            k += 1
+    inverse_u = np.zeros(n)  # A^-1 u
+    for i in range(n):
+        total = 0.0
+        for m in range(k):
+            total += inverse[i, active[m]] * phi_s[active[m], a]
+        inverse_u[i] = total
+    v_inverse = np.zeros(n)  # v^T A^-1
+    for i in range(n):
+        v = phi_s[i, a] if terminated else phi_s[i, a] - p.gamma * phi_next[i, h]
+        if v != 0.0:
+            for j in range(n):
+                v_inverse[j] += v * inverse[i, j]
+    denominator = 1.0
+    for m in range(k):
+        denominator += v_inverse[active[m]] * phi_s[active[m], a]
+    for i in range(n):
+        c = inverse_u[i] / denominator
+        if c != 0.0:
+            for j in range(n):
+                inverse[i, j] -= c * v_inverse[j]
+    for m in range(k):
+        b[active[m]] += phi_s[active[m], a] * reward
+    transitions[0] += 1
+    if transitions[0] % p.solve_every == 0:
+        solve(inverse, b, n, w)
+    return delta
+
+
+@njit(cache=True)
+def solve(inverse, b, n, w):
+    """w = (A + regularization I)^-1 b, over the n features in use."""
+    for i in range(n):
+        total = 0.0
+        for j in range(n):
+            total += inverse[i, j] * b[j]
+        w[i] = total
+
+
+@njit(cache=True)
+def grow(arrays, capacity, settings):
+    inverse, b, transitions = arrays
+    grown = np.zeros((capacity, capacity))
+    for i in range(inverse.shape[0], capacity):  # a new feature's block of A + delta I is delta
+        grown[i, i] = 1.0 / settings[0].regularization
+    grown[: inverse.shape[0], : inverse.shape[1]] = inverse
+    return grown, grow_rows(b, capacity, 0.0), transitions
+
+
+@njit(cache=True)
+def exploration(arrays, settings):
+    p = settings[0]
+    return p.epsilon * p.epsilon_decay ** arrays[2][0]
+
+
+class OnlineLSPI(LinearAgent):
+    """Online LSPI: LSTD-Q statistics at every transition, weights solved every few.
+
+    Parameters
+    ----------
+    env : gymnasium.Env or None
+        1-D Box observations, Discrete actions. ``None`` only when loading for ``predict``.
+    basis : okbc.bases.Basis
+        The features; a growing basis grows A and b with it, up to ``max_features``.
+    gamma : float in [0, 1], default 1.0
+        Discount.
+    epsilon : float in [0, 1], default 0.1
+        Exploration at the first transition.
+    epsilon_decay : float in (0, 1], default 0.9999
+        Exploration is multiplied by this at every transition (1: constant).
+    solve_every : int >= 1, default 20
+        Transitions between two solves of the weights (Buşoniu et al.'s K_theta).
+    regularization : float > 0, default 1.0
+        delta of w = (A + delta I)^-1 b; keeps the system solvable before features are seen
+        (0.001 left Fourier on Mountain Car stuck at about 1,800 steps per episode).
+    max_features : int >= 1, default 1024
+        The most features the basis may have (the inverse takes 8 max_features^2 bytes).
+    seed : int or None
+        Seeds the environment's first reset and the agent's own generator.
+    path : {"auto", "compiled", "generic"}, default "auto"
+        ``"auto"`` compiles whenever the environment allows it.
+    """
+
+    name = "online_lspi"
+    title = "online LSPI"
+    kernels = LearnerKernels(begin, update, grow, exploration)
+    settings_fields = (
+        ("epsilon", np.float64),
+        ("epsilon_decay", np.float64),
+        ("solve_every", np.int64),
+        ("regularization", np.float64),
+    )
+    array_names = ("inverse", "b", "transitions")
+
+    def __init__(
+        self,
+        env: gym.Env | None,
+        basis: Basis,
+        gamma: float = 1.0,
+        epsilon: float = 0.1,
+        epsilon_decay: float = 0.9999,
+        solve_every: int = 20,
+        regularization: float = 1.0,
+        max_features: int = 1024,
+        seed: int | None = None,
+        path: str = "auto",
+    ) -> None:
+        self.epsilon = check_in_range("epsilon", epsilon, 0.0, 1.0)
+        self.epsilon_decay = check_in_range("epsilon_decay", epsilon_decay, 0.0, 1.0, low_open=True)
+        self.solve_every = check_int("solve_every", solve_every, 1)
+        self.regularization = check_in_range(
+            "regularization", regularization, 0.0, np.inf, low_open=True, high_open=True
+        )
+        self.max_features = check_int("max_features", max_features, 1)
+        super().__init__(env, basis, gamma=gamma, seed=seed, path=path)
+
+    def feature_limit(self) -> int:
+        return self.max_features
+
+    def learner_settings(self) -> dict:
+        return {
+            "epsilon": self.epsilon,
+            "epsilon_decay": self.epsilon_decay,
+            "solve_every": self.solve_every,
+            "regularization": self.regularization,
+        }
+
+    def new_arrays(self, capacity: int) -> dict[str, np.ndarray]:
+        return {
+            "inverse": np.eye(capacity) / self.regularization,
+            "b": np.zeros(capacity),
+            "transitions": np.zeros(1, dtype=np.int64),
+        }

@@ -1,11 +1,13 @@
-"""SARSA(lambda) steps per second on okbc's two paths and in plain Python, side by side.
+"""Agents' steps per second on okbc's two paths, and SARSA(lambda) in plain Python, side by side.
 
-Per task (Gymnasium's variants, so that all three can run the same task) and basis, the same
-settings and seed and the same episodes, run by
-(a) okbc's compiled path on ``okbc/<task>``,
-(b) okbc's generic path over Gymnasium's own environment,
-(c) ``plain_sarsa.py``: the algorithm written with per-step Python and numpy, without okbc,
-and then the cost of one learning step of ``KernelClustering`` at 10, 100 and 1,000 clusters.
+1. SARSA(lambda) per task (Gymnasium's variants, so that all three can run the same task) and
+   basis, the same settings and seed and the same episodes, run by
+   (a) okbc's compiled path on ``okbc/<task>``,
+   (b) okbc's generic path over Gymnasium's own environment,
+   (c) ``plain_sarsa.py``: the algorithm written with per-step Python and numpy, without okbc.
+2. Every learner x basis in the registries, compiled and generic, on the same tasks.
+3. The cost of one learning step of every learner over ``KernelClustering`` held at 10, 100
+   and 1,000 clusters (online LSPI's is quadratic in them).
 
     python benchmarks/agents.py [--episodes N]
 """
@@ -20,11 +22,12 @@ import numpy as np
 
 import okbc  # noqa: F401
 import plain_sarsa
-from okbc.agents import SarsaLambda
-from okbc.bases import Fourier, KernelClustering
+from okbc.agents import LEARNERS, SarsaLambda
+from okbc.bases import BASES, Fourier, KernelClustering
 from okbc.bases.base import resolve_bounds
+from okbc.envs import CartPole
 
-CARTPOLE_BOUNDS = [(-2.4, 2.4), (-6.0, 6.0), (-0.21, 0.21), (-6.0, 6.0)]
+CARTPOLE_BOUNDS = CartPole.state_bounds
 TASKS = [  # (Gymnasium id, bounds, Fourier alpha)
     ("MountainCar-v0", None, 0.01),
     ("CartPole-v1", CARTPOLE_BOUNDS, 0.001),
@@ -101,17 +104,51 @@ def compare_paths(episodes: int) -> None:
             )
 
 
+def learner_agent(learner, basis, env_id, bounds, alpha, path):
+    cls = LEARNERS[learner]
+    settings = {"alpha": alpha} if alpha and "alpha" in cls.parameter_names() else {}
+    basis_kwargs = {} if bounds is None else {"state_bounds": bounds}
+    return cls(gym.make(env_id), BASES[basis](**basis_kwargs), seed=SEED, path=path, **settings)
+
+
+def learner_rates(episodes: int) -> None:
+    print(f"\nEvery learner x basis, {episodes} episodes, steps per second (compile excluded)\n")
+    header = (
+        f"{'task':<15}{'learner':<26}{'basis':<19}{'steps':>8}{'compiled/s':>12}{'generic/s':>11}"
+    )
+    print(header)
+    print("-" * len(header))
+    for gym_id, bounds, fourier_alpha in TASKS:
+        for learner in LEARNERS:
+            for basis in BASES:
+                alpha = fourier_alpha if basis == "fourier" else None
+                rates, steps = [], 0
+                try:
+                    for env_id, path in ((f"okbc/{gym_id}", "compiled"), (gym_id, "generic")):
+                        # the same run once untimed, so that every kernel it reaches is compiled
+                        learner_agent(learner, basis, env_id, bounds, alpha, path).learn(episodes)
+                        agent = learner_agent(learner, basis, env_id, bounds, alpha, path)
+                        records, seconds = timed(lambda a=agent: a.learn(episodes=episodes))
+                        steps = int(records["steps"].sum())
+                        rates.append(f"{steps / seconds:,.0f}")
+                except ValueError as exc:  # e.g. online LSPI's max_features
+                    rates = [f"refused: {str(exc).split(':')[-1].strip()}", ""]
+                print(f"{gym_id:<15}{learner:<26}{basis:<19}{steps:>8}{rates[0]:>12}{rates[1]:>11}")
+
+
 def cost_per_step() -> None:
-    print("\nKernelClustering, compiled path on okbc/Acrobot-RLGlue-v0, clusters held at a cap:")
-    print(f"{'clusters':>9}{'us/step':>10}{'us/step/cluster':>17}")
-    for clusters in (10, 100, 1000):
-        basis = KernelClustering(sigma0=0.01, max_clusters=clusters)
-        agent = SarsaLambda(gym.make("okbc/Acrobot-RLGlue-v0", max_steps=2000), basis, seed=SEED)
-        while agent.basis.n_features < clusters:
-            agent.learn(episodes=1)
-        records, seconds = timed(lambda a=agent: a.learn(episodes=5))
-        us = 1e6 * seconds / records["steps"].sum()
-        print(f"{clusters:>9}{us:>10.2f}{us / clusters:>17.4f}")
+    print("\nKernelClustering held at a cap, compiled path on okbc/Acrobot-RLGlue-v0:")
+    print(f"{'learner':<26}{'clusters':>9}{'us/step':>10}{'us/step/cluster':>17}")
+    for learner, cls in LEARNERS.items():
+        for clusters in (10, 100, 1000):
+            basis = KernelClustering(sigma0=0.01, max_clusters=clusters)
+            env = gym.make("okbc/Acrobot-RLGlue-v0", max_steps=2000)
+            agent = cls(env, basis, seed=SEED)
+            while agent.basis.n_features < clusters:
+                agent.learn(episodes=1)
+            records, seconds = timed(lambda a=agent: a.learn(episodes=5))
+            us = 1e6 * seconds / records["steps"].sum()
+            print(f"{learner:<26}{clusters:>9}{us:>10.2f}{us / clusters:>17.4f}")
 
 
 def main() -> None:
@@ -119,6 +156,7 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=5)
     args = parser.parse_args()
     compare_paths(args.episodes)
+    learner_rates(args.episodes)
     cost_per_step()
 
 

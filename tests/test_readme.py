@@ -16,3 +16,4 @@ def test_readme_python_example_runs(tmp_path, monkeypatch):
     assert namespace["records"]["steps"].shape == (30,)
     assert (tmp_path / "agent.npz").exists()
     assert namespace["action"] in (0, 1, 2)
+    assert namespace["fourier"].episodes_done < 100  # the callback stopped it once solved

@@ -142,6 +142,12 @@ def select_action(q, epsilon, rng):
 
 
 @njit(cache=True)
+def constant_exploration(arrays, settings):
+    """``LearnerKernels.exploration`` for a learner with a fixed ``epsilon`` setting."""
+    return settings[0].epsilon
+
+
+@njit(cache=True)
 def record_step(record, reward, delta):
     """Add one transition to the episode's record (:data:`EPISODE_RECORD`)."""
     r = record[0]

@@ -16,7 +16,7 @@ Sherman-Morrison formula at each transition (recursive LSTD, Bradtke & Barto 199
 per transition for n features and O(n^2) per solve, instead of O(n^3) per solve, with 8 n^2
 bytes. That is
 still quadratic, so the learner limits the basis to ``max_features`` (1024 by default: 8 MB,
-about a millisecond per transition for a dense basis): a growing basis stops creating features
+about 2 ms per transition for a dense basis): a growing basis stops creating features
 there (``KernelClustering``'s ``max_clusters``), and a fixed basis with more is refused.
 
 With a growing basis, A and b grow with it: a new feature's rows and columns of A start at
@@ -126,14 +126,11 @@ def exploration(arrays, settings):
 class OnlineLSPI(LinearAgent):
     """Online LSPI: LSTD-Q statistics at every transition, weights solved every few.
 
+    ``env``, ``basis``, ``gamma`` (default 1.0, the paper's), ``seed`` and ``path``: as for
+    :class:`~okbc.agents.base.LinearAgent`.
+
     Parameters
     ----------
-    env : gymnasium.Env or None
-        1-D Box observations, Discrete actions. ``None`` only when loading for ``predict``.
-    basis : okbc.bases.Basis
-        The features; a growing basis grows A and b with it, up to ``max_features``.
-    gamma : float in [0, 1], default 1.0
-        Discount.
     epsilon : float in [0, 1], default 0.1
         Exploration at the first transition.
     epsilon_decay : float in (0, 1], default 0.9999
@@ -145,10 +142,6 @@ class OnlineLSPI(LinearAgent):
         (0.001 left Fourier on Mountain Car stuck at about 1,800 steps per episode).
     max_features : int >= 1, default 1024
         The most features the basis may have (the inverse takes 8 max_features^2 bytes).
-    seed : int or None
-        Seeds the environment's first reset and the agent's own generator.
-    path : {"auto", "compiled", "generic"}, default "auto"
-        ``"auto"`` compiles whenever the environment allows it.
     """
 
     name = "online_lspi"

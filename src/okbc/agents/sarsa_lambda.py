@@ -19,7 +19,7 @@ import gymnasium as gym
 import numpy as np
 from numba import njit
 
-from okbc.agents._kernels import LearnerKernels, q_value
+from okbc.agents._kernels import LearnerKernels, constant_exploration, q_value
 from okbc.agents.base import LinearAgent, resolve_alpha
 from okbc.bases import Basis
 from okbc.bases.base import grow_rows
@@ -57,40 +57,28 @@ def grow(arrays, capacity, settings):
     return (grow_rows(arrays[0], capacity, 0.0),)
 
 
-@njit(cache=True)
-def exploration(arrays, settings):
-    return settings[0].epsilon
-
-
 class SarsaLambda(LinearAgent):
     """SARSA(lambda) with a linear Q-function over ``basis``.
 
+    ``env``, ``basis``, ``gamma`` (default 1.0, the paper's), ``seed`` and ``path``: as for
+    :class:`~okbc.agents.base.LinearAgent`.
+
     Parameters
     ----------
-    env : gymnasium.Env or None
-        1-D Box observations, Discrete actions. ``None`` only when loading for ``predict``.
-    basis : okbc.bases.Basis
-        The features; a growing basis (``KernelClustering``) grows the weights with it.
     alpha : float > 0 or None, default None
         Step size; ``None`` takes the basis's ``default_alpha`` (0.05 for KernelClustering,
         the paper's; 0.01 for Fourier, RL-Library's Fourier agent's).
-    gamma : float in [0, 1], default 1.0
-        Discount (the paper: 1).
     lam : float in [0, 1], default 0.9
         Trace decay (the paper: 0.9).
     epsilon : float in [0, 1], default 0.0
         Exploration; 0 is Algorithm 1's greedy policy. Ties are always broken at random.
     traces : {"accumulating", "replacing"}, default "accumulating"
         How a visited feature's trace is set.
-    seed : int or None
-        Seeds the environment's first reset and the agent's own generator.
-    path : {"auto", "compiled", "generic"}, default "auto"
-        ``"auto"`` compiles whenever the environment allows it.
     """
 
     name = "sarsa_lambda"
     title = "SARSA(λ)"
-    kernels = LearnerKernels(begin, update, grow, exploration)
+    kernels = LearnerKernels(begin, update, grow, constant_exploration)
     settings_fields = (
         ("alpha", np.float64),
         ("lam", np.float64),

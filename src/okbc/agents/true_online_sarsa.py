@@ -24,7 +24,7 @@ import gymnasium as gym
 import numpy as np
 from numba import njit
 
-from okbc.agents._kernels import LearnerKernels, q_value
+from okbc.agents._kernels import LearnerKernels, constant_exploration, q_value
 from okbc.agents.base import LinearAgent, resolve_alpha
 from okbc.bases import Basis
 from okbc.bases.base import grow_rows
@@ -67,37 +67,25 @@ def grow(arrays, capacity, settings):
     return grow_rows(e, capacity, 0.0), q_old
 
 
-@njit(cache=True)
-def exploration(arrays, settings):
-    return settings[0].epsilon
-
-
 class TrueOnlineSarsaLambda(LinearAgent):
     """True online SARSA(lambda) with dutch traces, over ``basis``.
 
+    ``env``, ``basis``, ``gamma`` (default 1.0, the paper's), ``seed`` and ``path``: as for
+    :class:`~okbc.agents.base.LinearAgent`.
+
     Parameters
     ----------
-    env : gymnasium.Env or None
-        1-D Box observations, Discrete actions. ``None`` only when loading for ``predict``.
-    basis : okbc.bases.Basis
-        The features; a growing basis grows the weights and traces with it.
     alpha : float > 0 or None, default None
         Step size; ``None`` takes the basis's ``default_alpha``.
-    gamma : float in [0, 1], default 1.0
-        Discount.
     lam : float in [0, 1], default 0.9
         Trace decay; 0 gives SARSA(0).
     epsilon : float in [0, 1], default 0.0
         Exploration; ties are always broken at random.
-    seed : int or None
-        Seeds the environment's first reset and the agent's own generator.
-    path : {"auto", "compiled", "generic"}, default "auto"
-        ``"auto"`` compiles whenever the environment allows it.
     """
 
     name = "true_online_sarsa_lambda"
     title = "true online SARSA(λ)"
-    kernels = LearnerKernels(begin, update, grow, exploration)
+    kernels = LearnerKernels(begin, update, grow, constant_exploration)
     settings_fields = (("alpha", np.float64), ("lam", np.float64), ("epsilon", np.float64))
     array_names = ("e", "q_old")
 

@@ -170,10 +170,14 @@ def test_mountain_car_rlglue_goal_reward_ignores_velocity():
 def test_mountain_car_rlglue_random_start_ranges_and_seeding():
     env = MountainCar(variant="rlglue", random_start=True)
     starts = np.array([env.reset(seed=s)[0] for s in range(200)])
-    assert starts[:, 0].min() >= -1.2 and starts[:, 0].max() <= 0.5
-    assert np.abs(starts[:, 1]).max() <= 0.07
-    assert starts[:, 0].std() > 0.3  # really spread over the range
-    np.testing.assert_array_equal(env.reset(seed=3)[0], starts[3])
+    assert starts[:, 0].min() >= -0.625 and starts[:, 0].max() <= -0.375  # -0.5 + 0.25 (U - 0.5)
+    assert np.abs(starts[:, 1]).max() <= 0.0125  # 0.025 (U - 0.5)
+    assert starts[:, 0].std() > 0.06 and starts[:, 1].std() > 0.006  # spread over the ranges
+    rng = np.random.default_rng(3)  # np_random of seed 3: two uniform draws, x then v
+    x, v = rng.uniform(), rng.uniform()
+    np.testing.assert_array_equal(
+        env.reset(seed=3)[0], [-0.5 + 0.25 * (x - 0.5), 0.025 * (v - 0.5)]
+    )
 
 
 def test_cartpole_rlglue_hand_step_and_rewards():
@@ -237,6 +241,14 @@ def rlglue_acrobot_by_hand(theta1, theta2, dtheta1, dtheta2, torque):
     if abs(theta1) > math.pi:
         theta1, dtheta1 = math.copysign(math.pi, theta1), 0.0
     return [theta1, theta2, dtheta1, dtheta2], terminal(theta1, theta2)
+
+
+def test_acrobot_rlglue_random_start_is_uniform_in_half_a_unit():
+    env = Acrobot(variant="rlglue", random_start=True)
+    starts = np.array([env.reset(seed=s)[0] for s in range(200)])
+    assert np.abs(starts).max() <= 0.5 and starts.std(axis=0).min() > 0.25
+    expected = np.random.default_rng(4).uniform(-0.5, 0.5, size=4)
+    np.testing.assert_array_equal(env.reset(seed=4)[0], expected)
 
 
 def test_acrobot_rlglue_matches_the_java_equations():

@@ -15,9 +15,10 @@ up to four explicit Euler substeps of 0.05 s (velocities first, then angles with
 velocities), stopping early once terminal; RL-Library's sign of the Coriolis term in phi1
 (``-(a - b)`` where the book has ``-a - b``); then velocities clipped, and an angle beyond pi
 clipped to +-pi with that joint's velocity set to 0. Raw 4-d float64 observation; zero start.
-``random_start=True`` draws RL-Library's ranges, theta ~ U(-pi, pi) / 10 and velocities
-~ U(-max, max) / 10, as one vector of four from ``np_random`` (``reference.md`` quotes
-U(-0.5, 0.5)^4; we follow the source). The terminal test is RL-Library's, written there as
+``random_start=True`` draws the start of RL-Library's current ``AcrobotState`` (October 2009),
+U(-0.5, 0.5)^4 for (theta1, theta2, theta1_dot, theta2_dot), as one vector of four from
+``np_random`` (okbc 0.1 drew an older version's theta ~ U(-pi, pi) / 10 and velocities
+~ U(-max, max) / 10). The terminal test is RL-Library's, written there as
 ``-(cos t1 + sin(pi/2 - t1 - t2)) > 1``, the same condition. No time limit: ``max_steps``
 truncates. Registered as ``okbc/Acrobot-RLGlue-v0``.
 """
@@ -55,7 +56,7 @@ MAX_VEL_2 = 9 * pi
 GYMNASIUM_DT = 0.2
 RLGLUE_DT = 0.05
 RLGLUE_SUBSTEPS = 4
-RLGLUE_RANDOM_START = np.array([pi, pi, MAX_VEL_1, MAX_VEL_2]) * 0.1
+RLGLUE_RANDOM_START = 0.5  # RL-Library's random start: U(-0.5, 0.5)^4
 
 # Gymnasium squares numpy float64 scalars with ``x**2``, which calls the C library's pow(); that
 # is not always x * x (it differs in the last bit for some x). numba and LLVM turn any pow(x, 2)
@@ -227,7 +228,7 @@ class Acrobot(OkbcEnv):
             return self.np_random.uniform(low=low, high=high, size=(4,)).astype(np.float32)
         no_reset_options(options)
         if self.random_start:
-            return self.np_random.uniform(-RLGLUE_RANDOM_START, RLGLUE_RANDOM_START)
+            return self.np_random.uniform(-RLGLUE_RANDOM_START, RLGLUE_RANDOM_START, size=4)
         return np.zeros(4)
 
     def _initial_observation(self):

@@ -14,10 +14,13 @@ step; float32 observations. Registered as ``okbc/MountainCar-v0`` with its 200-s
 
 ``variant="rlglue"`` is the RL-Library task the paper ran: fixed start (-0.5, 0); terminated
 when x >= 0.5, whatever the velocity; reward -1 per step and 0 on the step that reaches the goal;
-float64 observations. ``random_start=True`` uses RL-Library's ``MountainCarState.reset`` ranges:
-x ~ U(-1.2, 0.5), then v ~ U(-0.07, 0.07), drawn in that order from ``np_random`` (``reference.md``
-quotes a narrower range from another RL-Library version; we follow the source). No time limit:
-``max_steps`` truncates. Registered as ``okbc/MountainCar-RLGlue-v0``.
+float64 observations. ``random_start=True`` uses the start of RL-Library's current
+``MountainCarState`` (October 2009): x = -0.5 + 0.25 (U - 0.5), then v = 0.025 (U - 0.5), two
+draws of U ~ U(0, 1) from ``np_random`` in that order. No time limit: ``max_steps`` truncates.
+Registered as ``okbc/MountainCar-RLGlue-v0``.
+
+Version history: okbc 0.1 drew RL-Library's older, wider random start (x ~ U(-1.2, 0.5),
+v ~ U(-0.07, 0.07)).
 """
 
 from __future__ import annotations
@@ -44,6 +47,8 @@ GOAL_POSITION = 0.5
 FORCE = 0.001
 GRAVITY = 0.0025
 RLGLUE_START = (-0.5, 0.0)
+RANDOM_POSITION_SPREAD = 0.25  # RL-Library's random start: x = -0.5 + 0.25 (U - 0.5)
+RANDOM_VELOCITY_SPREAD = 0.025  # and v = 0.025 (U - 0.5)
 
 
 @njit(cache=True)
@@ -103,6 +108,6 @@ class MountainCar(OkbcEnv):
             return np.array([self.np_random.uniform(low=low, high=high), 0.0])
         no_reset_options(options)
         if self.random_start:
-            position = self.np_random.uniform(MIN_POSITION, GOAL_POSITION)
-            return np.array([position, self.np_random.uniform(-MAX_SPEED, MAX_SPEED)])
+            position = RLGLUE_START[0] + RANDOM_POSITION_SPREAD * (self.np_random.uniform() - 0.5)
+            return np.array([position, RANDOM_VELOCITY_SPREAD * (self.np_random.uniform() - 0.5)])
         return np.array(RLGLUE_START)

@@ -251,3 +251,47 @@ def test_a_basis_serves_one_agent():
     SarsaLambda(gym.make("okbc/MountainCar-v0"), basis)
     with pytest.raises(RuntimeError, match="already bound"):
         SarsaLambda(gym.make("okbc/MountainCar-v0"), basis)
+
+
+def test_the_2009_rlglue_fourier_agent_by_hand_over_three_steps():
+    """RL-Library's 2009 agent: O(3) Fourier, alpha 0.01 unscaled, lambda 0.9, gamma 1."""
+    basis = Fourier(order=3, step_scaling="none")
+    basis.bind(spaces.Box(np.array([-1.2, -0.07]), np.array([0.6, 0.07]), dtype=np.float64), 3)
+    scale = basis.step_scale()
+    np.testing.assert_array_equal(scale, 1.0)
+    n = basis.n_features
+    coefficients = np.array([(i, j) for i in range(4) for j in range(4)], dtype=float)
+    path = [  # (scaled state, action, reward, terminated), as a car might drive it
+        (np.array([0.4, 0.5]), 2, -1.0, False),
+        (np.array([0.42, 0.55]), 2, -1.0, False),
+        (np.array([0.45, 0.6]), 0, -1.0, False),
+        (np.array([0.47, 0.58]), 1, 0.0, True),
+    ]
+    w = np.random.default_rng(1).normal(scale=0.1, size=n)
+    e = np.zeros(n)
+    w_hand, e_hand = w.copy(), np.zeros(n)
+    p = settings(alpha=0.01, gamma=1.0, lam=0.9, epsilon=0.01)
+    for t in range(3):
+        (s, a, r, _), (s_next, a_next, _, terminated) = path[t], path[t + 1]
+        phi_s, phi_next = np.zeros((n, 3)), np.zeros((n, 3))
+        basis.kernels.features(basis.state, n, s, phi_s)
+        basis.kernels.features(basis.state, n, s_next, phi_next)
+        if terminated:
+            sarsa_update(phi_s, a, w, e, scale, p, reward=r)
+        else:
+            sarsa_update(phi_s, a, w, e, scale, p, phi_next, a_next, reward=r)
+
+        def phi(state, action):  # cos(pi c . s) in the action's block of 16, zero elsewhere
+            out = np.zeros(n)
+            out[16 * action : 16 * (action + 1)] = np.cos(np.pi * coefficients @ state)
+            return out
+
+        q_next = 0.0 if terminated else w_hand @ phi(s_next, a_next)
+        delta = r + 1.0 * q_next - w_hand @ phi(s, a)
+        e_hand = 0.9 * e_hand + phi(s, a)
+        w_hand = w_hand + 0.01 * delta * e_hand  # no 1/||c||: every weight moves by alpha
+        np.testing.assert_allclose(w, w_hand, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(e, e_hand, rtol=1e-12, atol=1e-15)
+    scaled = Fourier(order=3)
+    scaled.bind(spaces.Box(-np.ones(2), np.ones(2), dtype=np.float64), 3)
+    assert scaled.step_scale().min() < 1.0  # while "norm" scales by 1/||c||

@@ -6,9 +6,16 @@ c in {0, ..., n}^d, (n + 1)^d in all (O(3): 16 in 2-D, 256 in 4-D):
     phi_c(s) = cos(pi c . s)
 
 with one weight vector per action, Q(s, a) = w_a . phi(s). Feature ``a * B + i`` is feature i of
-action a's block (B = (n + 1)^d), so phi(s, a) is phi(s) in block a and zero elsewhere. Each
-feature learns with step size alpha / ||c|| (alpha for c = 0), as Konidaris et al. recommend
-(Sutton & Barto 2nd ed., Section 9.5.2).
+action a's block (B = (n + 1)^d), so phi(s, a) is phi(s) in block a and zero elsewhere.
+
+Two step-size forms, ``step_scaling``:
+
+* ``"norm"`` (default): each feature learns with step size alpha / ||c|| (alpha for c = 0), as
+  Konidaris et al. recommend (Sutton & Barto 2nd ed., Section 9.5.2), and as RL-Library's
+  Fourier agent does from its October 2012 revision on (after the paper).
+* ``"none"``: every feature learns with alpha, unscaled: RL-Library's "Sarsa Lambda Fourier
+  Basis" agent as it stood in 2009-2010, before the paper (with alpha = 0.01, epsilon = 0.01,
+  lambda = 0.9, gamma = 1 and order 3 on the agent, it is the baseline the paper could have run).
 """
 
 from __future__ import annotations
@@ -21,7 +28,9 @@ import numpy as np
 from numba import njit
 
 from okbc.bases.base import Basis, BasisKernels
-from okbc.validation import check_int
+from okbc.validation import check_choice, check_int
+
+STEP_SCALINGS = ("norm", "none")
 
 
 @njit(cache=True)
@@ -74,6 +83,9 @@ class Fourier(Basis):
     ----------
     order : int >= 0, default 3
         (order + 1)^d features per action (the paper's baseline is O(3)).
+    step_scaling : {"norm", "none"}, default "norm"
+        Per-feature step sizes alpha / ||c|| (Konidaris et al.), or alpha for every feature
+        (RL-Library's 2009 agent); see the module docstring.
     state_bounds : sequence of (low, high) pairs or None
         Bounds that scale states to [0, 1]; ``None`` takes the observation space's, which must
         then be finite.
@@ -86,11 +98,13 @@ class Fourier(Basis):
 
     @classmethod
     def label(cls, settings: dict[str, Any]) -> str:
-        return f"O({settings.get('order', 3)}) Fourier"
+        unscaled = ", unscaled α" if settings.get("step_scaling") == "none" else ""
+        return f"O({settings.get('order', 3)}) Fourier{unscaled}"
 
-    def __init__(self, order: int = 3, state_bounds=None) -> None:
+    def __init__(self, order: int = 3, step_scaling: str = "norm", state_bounds=None) -> None:
         super().__init__(state_bounds)
         self.order = check_int("order", order, 0)
+        self.step_scaling = check_choice("step_scaling", step_scaling, STEP_SCALINGS)
 
     def _allocate(self) -> None:
         self.coefficients = coefficient_matrix(self.order, self.n_dims)
@@ -106,13 +120,15 @@ class Fourier(Basis):
         return self.n_features
 
     def step_scale(self) -> np.ndarray:
+        if self.step_scaling == "none":
+            return np.ones(self.n_features)
         norms = np.linalg.norm(self.coefficients, axis=1)
         per_block = 1.0 / np.where(norms == 0.0, 1.0, norms)
         return np.tile(per_block, self.n_actions)
 
     def get_params(self) -> dict[str, Any]:
         bounds = None if self.state_bounds is None else self.state_bounds.tolist()
-        return {"order": self.order, "state_bounds": bounds}
+        return {"order": self.order, "step_scaling": self.step_scaling, "state_bounds": bounds}
 
     def arrays(self) -> dict[str, np.ndarray]:
         return {}  # rebuilt from the parameters

@@ -19,6 +19,7 @@ from okbc.agents import SarsaLambda
 from okbc.cli import main
 from okbc.experiments import Experiment, load_results, run_experiment
 from okbc.experiments import reproduce as rep
+from okbc.experiments.results import Results
 
 OKBC = [sys.executable, "-m", "okbc.cli"]
 
@@ -290,33 +291,63 @@ def test_info_lists_tasks_bases_and_settings(capsys):
 
 
 def test_reproduce_report_on_a_short_run(tmp_path):
-    """The report's machinery on a short version of the paper's experiment."""
+    """The report's machinery on a short version of the paper's experiment: every table row and
+    claim line in REPORT.md, and REPORT.json with the fields it promises."""
     tasks = (
         rep.Task("mountain_car", "mountain_car", 4, {"max_steps": 400}, "Mountain Car"),
         rep.Task("acrobot", "acrobot", 3, {"max_steps": 400}, "Acrobot"),
     )
     jobs = rep.paper_jobs(tmp_path, tasks, runs=3)
     results = dict(zip(jobs, rep._run(jobs, 2, sys.stderr, "short"), strict=True))
-    claims = rep._claims(results, tasks)
-    assert any("Claim 1" in line for line in claims) and any("Claim 2" in line for line in claims)
-    assert sum("Mountain Car: mean steps" in line for line in claims) == 2
-    assert all(
-        ("supported" in line) or ("contradicted" in line) or ("not shown" in line)
-        for line in claims
-        if line.startswith("- ")
-    )
-    best = rep.best_settings(
-        tasks[0],
-        {
-            ("mountain_car", "kernel_clustering", "sigma0", 0.03): results[
-                "mountain_car", "fourier"
-            ],
-            ("mountain_car", "kernel_clustering", "sigma0", 0.05): results["acrobot", "fourier"],
-            ("mountain_car", "fourier", "alpha", 0.01): results["mountain_car", "fourier"],
-        },
-    )
-    mc, acro = (results[k, "fourier"].steps.mean() for k in ("mountain_car", "acrobot"))
-    assert best["kernel_clustering"] == {"sigma0": 0.03 if mc <= acro else 0.05}
+    assert {m for _, m in results} == {"kernel_clustering", "fourier_2009", "fourier_norm"}
+    unscaled = results["acrobot", "fourier_2009"].meta["resolved_settings"]
+    assert unscaled["basis"]["step_scaling"] == "none" and unscaled["learner"]["epsilon"] == 0.01
+    report = rep.write_report(tmp_path / "report", results, {}, {}, 1.0, full=False)
+    text = report.read_text()
+    assert "**Claim 1**" in text and "**Claim 2**" in text and "diverged 0/3" in text
+    data = json.loads((tmp_path / "report" / "REPORT.json").read_text())
+    rows, claims = data["paper"]["rows"], data["paper"]["claims"]
+    assert len(rows) == 6 and len(claims) == 2 * 2 + 2 * 2  # 2 claims x 2 tasks x 2 baselines
+    row_fields = {"task", "method", "settings", "n_runs", "n_diverged", "mean_all", "ci_all",
+                  "mean_last10", "ci_last10"}  # fmt: skip
+    claim_fields = {"claim", "task", "metric", "difference", "ci", "p_value", "test", "verdict"}
+    for row in rows:
+        assert row_fields <= set(row)
+        assert set(row["settings"]) == {"task", "basis", "learner"}
+        low, high = row["ci_all"]
+        assert low <= row["mean_all"] <= high and row["n_runs"] == 3
+    for claim in claims:
+        assert claim_fields <= set(claim)
+        assert claim["verdict"] in ("supported", "contradicted", "not shown")
+        assert "permutation" in claim["test"] and 0.0 <= claim["p_value"] <= 1.0
+        assert claim["ci"][0] <= claim["difference"] <= claim["ci"][1]
+        assert claim["verdict"] in text
+
+
+def test_tuning_picks_by_the_conservative_bound_with_an_equal_budget(tmp_path):
+    task = rep.Task("mountain_car", "mountain_car", 3, {"max_steps": 300}, "Mountain Car")
+    jobs = rep.tuning_jobs(tmp_path, (task,), runs=2)
+    per_method = {}
+    for _, key, setting, _ in jobs:
+        if setting == "alpha":
+            per_method[key] = per_method.get(key, 0) + 1
+    assert set(per_method) == {m.key for m in rep.METHODS}
+    assert len(set(per_method.values())) == 1  # the same number of settings for every method
+    steady = np.full((4, 3), 100.0)
+    shaky = np.repeat([[10.0], [60.0], [100.0], [130.0]], 3, axis=1)  # mean 75, but wide
+    fake = {}
+    for key in per_method:
+        grid = rep.TUNING_GRIDS[key]
+        fake[task.key, key, "alpha", grid[0]] = fake_results(shaky)
+        fake[task.key, key, "alpha", grid[1]] = fake_results(steady)
+    best = rep.best_settings(task, fake)
+    assert all(best[key] == {"alpha": rep.TUNING_GRIDS[key][1]} for key in per_method)
+
+
+def fake_results(steps):
+    exp = Experiment(task="mountain_car", basis="fourier", settings={"max_steps": 300})
+    records = {"steps": steps, "basis_size": np.ones_like(steps)}
+    return Results(exp, records, Path("."), {})
 
 
 @pytest.mark.slow
@@ -346,14 +377,3 @@ def test_a_diverging_run_is_recorded_not_fatal(tmp_path):
     assert result.diverged_runs == 2
     text = (tmp_path / "runs" / "run-0000.csv").read_text()
     assert text.splitlines()[1].split(",")[2] == "nan"
-
-
-def test_statistics_leave_diverged_runs_out():
-    from okbc.experiments.results import difference_ci, mean_ci
-
-    mean, ci = mean_ci(np.array([[1.0, 2.0], [3.0, np.nan], [5.0, 4.0]]))
-    np.testing.assert_allclose(mean, [3.0, 3.0])
-    assert ci[0] == pytest.approx(4.303 * 2.0 / np.sqrt(3))
-    assert ci[1] == pytest.approx(12.706 * np.sqrt(2.0) / np.sqrt(2))
-    diff, _ = difference_ci(np.array([1.0, 3.0, np.nan]), np.array([0.0, 2.0]))
-    assert diff == pytest.approx(1.0)

@@ -88,6 +88,7 @@ def test_local_sweep_writes_units_and_summary(tmp_path, local_reference):
         "run",
         "mean_steps",
         "final_steps",
+        "diverged",
         "basis_size",
     }
 
@@ -203,5 +204,8 @@ def test_diverging_units_are_kept_as_results(tmp_path):
     )
     summary = list(csv.DictReader(run_sweep(sweep, tmp_path, workers=1).read_text().splitlines()))
     by_alpha = {row["alpha"]: row for row in summary}
-    assert by_alpha["50.0"]["mean_steps"] == "nan"
-    assert float(by_alpha["0.001"]["mean_steps"]) > 0
+    diverged, learned = by_alpha["50.0"], by_alpha["0.001"]
+    assert diverged["diverged"] == "True" and learned["diverged"] == "False"
+    assert float(diverged["mean_steps"]) == 300.0  # a failure at the step cap, not left out
+    assert diverged["basis_size"] == "nan"
+    assert 0 < float(learned["mean_steps"]) <= 300

@@ -15,7 +15,8 @@ from matplotlib.patches import Ellipse
 from okbc import agents
 from okbc.agents import LEARNERS
 from okbc.bases import BASES
-from okbc.experiments.results import Results, mean_ci, smooth
+from okbc.experiments.results import Results, smooth
+from okbc.experiments.statistics import curve_band
 
 TASK_TITLES = {"mountain_car": "Mountain Car", "cartpole": "Cart-Pole", "acrobot": "Acrobot"}
 ACTION_NAMES = {"mountain_car": ("push left", "no push", "push right")}
@@ -67,12 +68,17 @@ def _curve_panels(
         ax.set_visible(False)
     for ax, (panel, group) in zip(axes, grouped.items(), strict=False):
         for result in group:
-            mean, ci = mean_ci(smooth(result.records[key], window))
+            values = result.scored(key)  # a diverged run's steps count as failures
+            values = values[np.isfinite(values).all(axis=1)]  # what else a diverged run lacks
+            if values.shape[0] == 0:
+                continue
+            mean, low, high = curve_band(smooth(values, window))
             episodes = np.arange(1, mean.shape[0] + 1)
-            runs = result.records[key].shape[0]
+            runs = values.shape[0]
             (line,) = ax.plot(episodes, mean, lw=1.6, label=f"{method_label(result)} ({runs} runs)")
-            low = np.maximum(mean - ci, mean.min() / 2) if log else mean - ci  # log axes: > 0
-            ax.fill_between(episodes, low, mean + ci, color=line.get_color(), alpha=0.2, lw=0)
+            if log:
+                low = np.maximum(low, mean.min() / 2)  # log axes: > 0
+            ax.fill_between(episodes, low, high, color=line.get_color(), alpha=0.2, lw=0)
         ax.set_title(panel, fontsize=10)
         ax.set_xlabel("episode")
         ax.set_ylabel(ylabel + (f", {window}-episode moving average" if window > 1 else ""))
@@ -88,7 +94,7 @@ def learning_curves(
     results: Sequence[Results],
     base: Path,
     window: int = 1,
-    title: str = "Steps per episode: mean over runs, 95% confidence band",
+    title: str = "Steps per episode: mean over runs, 95% bootstrap band",
 ) -> list[Path]:
     """Figure 1's layout: one panel per task, methods overlaid (log scale: steps span decades)."""
     fig = _curve_panels(results, "steps", "steps per episode", window, True, title)
@@ -103,7 +109,7 @@ def basis_sizes(results: Sequence[Results], base: Path) -> list[Path]:
         "basis functions",
         1,
         True,
-        "Basis size: mean over runs, 95% confidence band",
+        "Basis size: mean over runs, 95% bootstrap band",
     )
     return save(fig, base)
 
@@ -158,11 +164,12 @@ def sensitivity(
     table: dict[str, dict[str, list[tuple]]],
     base: Path,
     ylabel: str = "mean steps per episode (all episodes)",
-    title: str = "Sensitivity: mean over seeds, 95% confidence intervals",
+    title: str = "Sensitivity: mean over seeds, 95% bootstrap intervals",
     log: bool = True,
 ) -> list[Path]:
-    """One panel per swept setting: ``table[setting][line]`` = [(value, mean, ci)]; a line is a
-    task or a combination of the other swept settings. Non-numeric values are categories."""
+    """One panel per swept setting: ``table[setting][line]`` = [(value, mean, (low, high))]; a
+    line is a task or a combination of the other swept settings. Non-numeric values are
+    categories."""
     cols = min(len(table), 3)
     rows = -(-len(table) // cols)
     fig = Figure(figsize=(4.6 * cols, 3.8 * rows), layout="constrained")
@@ -179,7 +186,7 @@ def sensitivity(
             ax.errorbar(
                 xs,
                 [p[1] for p in points],
-                yerr=[p[2] for p in points],
+                yerr=[[p[1] - p[2][0] for p in points], [p[2][1] - p[1] for p in points]],
                 marker="o",
                 ms=4,
                 capsize=3,

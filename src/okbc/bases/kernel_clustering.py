@@ -176,9 +176,10 @@ class KernelClustering(Basis):
     sigma0 : float or sequence of floats > 0, default 0.03
         Standard deviation of a new cluster, per state dimension, as a fraction of that
         dimension's range (states are scaled to [0, 1]); Sigma_0 = diag(sigma0^2). The paper
-        gives none. 0.03 was the most robust value on Mountain Car and Acrobot (RL-Glue
-        variants, 10 tuning seeds, 40 episodes): with Eq. 14 as printed, 0.04 and wider let
-        clusters grow over the whole space on some seeds, which then never learn.
+        gives none. 0.03 is the most robust value on Mountain Car and Acrobot (RL-Glue
+        variants, 10 tuning seeds, 40 episodes; ``docs/results/sigma0/`` has the sweep and
+        the criterion): with Eq. 14 as printed, 0.05 and wider let clusters grow over the
+        whole space on some seeds, which then never learn.
     initial_action_prob : float in (0, 1], default 0.8
         p_{k,a} of the action that created cluster k (paper: 0.8); the rest is spread evenly.
     prior_count : float > 0 or None, default None

@@ -114,6 +114,8 @@ class OkbcEnv(gym.Env):
     #: (low, high) per observation dimension that okbc's experiments scale states by when the
     #: observation space is unbounded (``None``: the space's own bounds)
     state_bounds: ClassVar[list[list[float]] | None] = None
+    #: whether longer episodes are better (balancing) rather than worse (reaching a goal)
+    longer_is_better: ClassVar[bool] = False
 
     compiled_task: CompiledTask
     _obs_dtype: type

@@ -118,6 +118,7 @@ class CartPole(OkbcEnv):
         ``"paper"``), or RL-Library's 0 per step and -1 on failure.
     """
 
+    longer_is_better = True  # the pole is balanced for as long as the episode lasts
     # Velocities are unbounded: RL-Library's task-spec ranges for (x, x_dot, theta, theta_dot).
     state_bounds: ClassVar[list[list[float]]] = [
         [-2.4, 2.4],

@@ -49,6 +49,7 @@ import numpy as np
 
 from okbc._io import atomic_write_text
 from okbc.experiments.config import Experiment, setting_defaults
+from okbc.experiments.results import failure_steps
 from okbc.experiments.runner import (
     COLUMNS,
     Progress,
@@ -57,6 +58,7 @@ from okbc.experiments.runner import (
     read_run,
     records_csv,
 )
+from okbc.experiments.statistics import impute_failures, mean_interval
 from okbc.validation import check_keys
 
 FINAL_EPISODES = 10
@@ -248,7 +250,8 @@ def _run_on_dask(pending: list[Unit], out: Path, scheduler: str, progress) -> No
 
 def unit_scores(sweep: Sweep, out: Path) -> list[dict[str, Any]]:
     """One row per unit: its swept settings, run, the mean steps per episode over all episodes
-    and over the last FINAL_EPISODES, and the final basis size (nan where the run diverged)."""
+    and over the last FINAL_EPISODES (a diverged run's missing episodes count as failures:
+    ``failure_steps``), whether it diverged, and the final basis size (nan if it diverged)."""
     rows = []
     swept = sweep.swept
     units = sweep.units()
@@ -259,13 +262,15 @@ def unit_scores(sweep: Sweep, out: Path) -> list[dict[str, Any]]:
         if records is None:
             raise RuntimeError(f"{out}: unit {unit.id} has no complete results; run it again")
         settings = unit.experiment.settings
+        steps = impute_failures(records["steps"], failure_steps(unit.experiment))
         rows.append(
             {
                 "unit": unit.id,
                 **{k: settings.get(k, defaults[k]) for k in swept},  # unset: the default
                 "run": unit.run,
-                "mean_steps": float(records["steps"].mean()),
-                "final_steps": float(records["steps"][-FINAL_EPISODES:].mean()),
+                "mean_steps": float(steps.mean()),
+                "final_steps": float(steps[-FINAL_EPISODES:].mean()),
+                "diverged": bool(np.isnan(records["steps"]).any()),
                 "basis_size": float(records["basis_size"][-1]),  # nan: the run diverged
             }
         )
@@ -293,9 +298,7 @@ def load_sweep_folder(folder: str | os.PathLike) -> tuple[Sweep, list[dict[str, 
 
 def sensitivity_table(sweep: Sweep, rows: list[dict], score: str) -> dict[str, dict[str, list]]:
     """For each swept setting: for each combination of the other swept settings, the points
-    (value, mean over seeds, 95% CI half-width) of ``score``."""
-    from okbc.experiments.results import mean_ci
-
+    (value, mean over seeds, its bootstrap 95% interval) of ``score``."""
     table: dict[str, dict[str, list]] = {}
     for setting in sweep.swept:
         others = [s for s in sweep.swept if s != setting]
@@ -307,7 +310,7 @@ def sensitivity_table(sweep: Sweep, rows: list[dict], score: str) -> dict[str, d
         for key, by_value in groups.items():
             label = ", ".join(f"{o}={json.loads(v)}" for o, v in key) or "all"
             lines[label] = [
-                (json.loads(v), *mean_ci(np.array(scores))) for v, scores in by_value.items()
+                (json.loads(v), *mean_interval(np.array(scores))) for v, scores in by_value.items()
             ]
         table[setting] = lines
     return table

@@ -1,0 +1,158 @@
+"""The statistics behind okbc's reports: one implementation for every table and verdict.
+
+Per-run means of reinforcement-learning curves are heavy-tailed (a run that fails to learn
+costs a hundred times one that learns), so intervals and tests make no normality assumption:
+
+* :func:`mean_interval`: the mean over runs with a bootstrap 95% interval (BCa, 10,000
+  resamples, seeded; the percentile interval where BCa is undefined, as when every run has the
+  same value);
+* :func:`compare`: two methods' per-run means: the difference of means with its bootstrap 95%
+  interval, a two-sided permutation test of equal means (10,000 resamples, seeded), Cliff's
+  delta as the effect size, and the verdict on a claim that one method is better (both the
+  interval and the test must agree).
+
+A diverged run is a failure, not a missing value: :func:`impute_failures` is the one reporting
+rule that turns its missing episodes into the worst value the metric allows (see
+:meth:`okbc.experiments.results.Results.scored`); the raw records keep ``nan``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+
+import numpy as np
+from scipy import stats
+
+RESAMPLES = 10_000
+CONFIDENCE = 0.95
+SEED = 12345  # every interval and test is seeded: the same data give the same report
+ALPHA = 0.05  # the permutation test's level
+TEST_NAME = (
+    f"bootstrap {CONFIDENCE:.0%} CI of the difference of means (BCa, {RESAMPLES:,} resamples) "
+    f"and two-sided permutation test ({RESAMPLES:,} resamples, level {ALPHA}) on per-run means"
+)
+
+
+def impute_failures(values: np.ndarray, failure: float) -> np.ndarray:
+    """``values`` with every non-finite entry (a diverged run's missing episodes) set to
+    ``failure``."""
+    values = np.asarray(values, dtype=float)
+    return np.where(np.isfinite(values), values, failure)
+
+
+def _difference(x, y, axis=-1):
+    return np.mean(x, axis=axis) - np.mean(y, axis=axis)
+
+
+def _interval(data: tuple, statistic) -> tuple[float, float]:
+    """A bootstrap interval: BCa, else percentile where BCa is undefined, else the point."""
+    point = float(statistic(*data))
+    if all(np.ptp(d) == 0 for d in data):
+        return point, point  # no spread: every resample gives the same value
+    for method in ("BCa", "percentile"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # a degenerate BCa is handled below
+            result = stats.bootstrap(
+                data,
+                statistic,
+                n_resamples=RESAMPLES,
+                confidence_level=CONFIDENCE,
+                method=method,
+                vectorized=True,
+                random_state=np.random.default_rng(SEED),
+            )
+        low, high = result.confidence_interval
+        if np.isfinite(low) and np.isfinite(high):
+            return float(low), float(high)
+    return point, point
+
+
+def mean_interval(values: np.ndarray) -> tuple[float, tuple[float, float]]:
+    """(mean, (low, high)): the mean of per-run values and its bootstrap 95% interval."""
+    values = np.asarray(values, dtype=float)
+    if values.size == 0 or not np.isfinite(values).all():
+        raise ValueError(f"mean_interval needs finite per-run values, got {values!r}")
+    if values.size == 1:
+        return float(values[0]), (float("nan"), float("nan"))
+    return float(values.mean()), _interval((values,), lambda x, axis=-1: np.mean(x, axis=axis))
+
+
+def curve_band(values: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per column of (runs, episodes) ``values``: the mean over runs and a bootstrap 95%
+    percentile band (the figures' shading; BCa per episode would cost far more)."""
+    values = np.asarray(values, dtype=float)
+    mean = values.mean(axis=0)
+    if values.shape[0] < 2:
+        return mean, mean, mean
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # episodes where every run agrees
+        result = stats.bootstrap(
+            (values,),
+            lambda x, axis=-1: np.mean(x, axis=axis),
+            n_resamples=RESAMPLES,
+            confidence_level=CONFIDENCE,
+            method="percentile",
+            vectorized=True,
+            axis=0,
+            random_state=np.random.default_rng(SEED),
+        )
+    low, high = result.confidence_interval
+    return mean, np.where(np.isfinite(low), low, mean), np.where(np.isfinite(high), high, mean)
+
+
+@dataclasses.dataclass(frozen=True)
+class Comparison:
+    """Method a against method b on per-run means (``a`` minus ``b``)."""
+
+    difference: float
+    ci: tuple[float, float]
+    p_value: float
+    cliffs_delta: float  # P(a > b) - P(a < b) over pairs of runs
+    verdict: str  # on the claim "a is better than b": supported, contradicted or not shown
+    test: str = TEST_NAME
+
+    @property
+    def ci_width(self) -> float:
+        return self.ci[1] - self.ci[0]
+
+
+def compare(a: np.ndarray, b: np.ndarray, higher_is_better: bool) -> Comparison:
+    """The claim "a is better than b": **supported** when the bootstrap 95% interval of
+    mean(a) - mean(b) lies entirely on a's better side and the permutation test rejects equal
+    means at the 5% level, **contradicted** when both say the opposite, else **not shown**.
+
+    Both are asked because with ten heavy-tailed runs either alone can be swayed by one run: a
+    BCa interval can end just short of 0 while the permutation p is 0.3.
+    """
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if min(a.size, b.size) < 2 or not (np.isfinite(a).all() and np.isfinite(b).all()):
+        raise ValueError("compare needs at least two finite per-run values on each side")
+    difference = float(_difference(a, b))
+    low, high = _interval((a, b), _difference)
+    if np.ptp(np.concatenate([a, b])) == 0:
+        p_value = 1.0
+    else:
+        p_value = float(
+            stats.permutation_test(
+                (a, b),
+                _difference,
+                permutation_type="independent",
+                alternative="two-sided",
+                n_resamples=RESAMPLES,
+                vectorized=True,
+                random_state=np.random.default_rng(SEED),
+            ).pvalue
+        )
+    u = stats.mannwhitneyu(a, b, alternative="two-sided").statistic
+    cliffs_delta = float(2.0 * u / (a.size * b.size) - 1.0)
+    better, worse = (low > 0, high < 0) if higher_is_better else (high < 0, low > 0)
+    significant = p_value < ALPHA
+    verdict = (
+        "supported"
+        if better and significant
+        else "contradicted"
+        if worse and significant
+        else "not shown"
+    )
+    return Comparison(difference, (low, high), p_value, cliffs_delta, verdict)

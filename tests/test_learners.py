@@ -25,6 +25,9 @@ TASKS = [
 ]
 # Settings that keep every learner stable for a few short episodes (only those it takes).
 QUIET = {"alpha": 0.002, "epsilon": 0.05}
+# Bases small enough for every learner on every task (tile coding's exact indices and the
+# defaults are tested in each basis's own tests); the rest at their defaults.
+SMALL = {"tile_coding": {"n_tilings": 4, "n_tiles": 4, "memory_size": 512}, "rbf": {"n_centers": 4}}
 COMBOS = [(learner, basis) for learner in LEARNERS for basis in BASES]
 
 
@@ -35,8 +38,12 @@ def make_env(env_id, max_steps=300):
 def make_agent(learner, basis, env, bounds=None, seed=3, path="auto", **kwargs):
     cls = LEARNERS[learner]
     settings = {k: v for k, v in {**QUIET, **kwargs}.items() if k in cls.parameter_names()}
-    basis_kwargs = {"state_bounds": bounds} if bounds is not None else {}
-    return cls(env, BASES[basis](**basis_kwargs), seed=seed, path=path, **settings)
+    basis_kwargs = {**SMALL.get(basis, {}), **({"state_bounds": bounds} if bounds else {})}
+    try:
+        return cls(env, BASES[basis](**basis_kwargs), seed=seed, path=path, **settings)
+    except ValueError as exc:  # too many features for this learner or this task
+        assert "max_features" in str(exc) or "memory_size" in str(exc)
+        pytest.skip(f"{learner} with {basis} refused here: {exc}")
 
 
 def every_array(agent: LinearAgent) -> dict[str, np.ndarray]:
@@ -74,11 +81,7 @@ def test_registry_keys_are_the_learners_names():
 def test_compiled_and_generic_paths_give_identical_numbers(learner, basis, env_id, bounds):
     runs = {}
     for path in ("compiled", "generic"):
-        try:
-            agent = make_agent(learner, basis, make_env(env_id), bounds, path=path)
-        except ValueError as exc:  # a learner that limits the basis refuses a larger one
-            assert "max_features" in str(exc)
-            pytest.skip(f"{learner} refuses this basis here: {exc}")
+        agent = make_agent(learner, basis, make_env(env_id), bounds, path=path)
         assert agent.uses_compiled_path == (path == "compiled")
         runs[path] = agent.learn(episodes=3), agent
     (compiled, a), (generic, b) = runs["compiled"], runs["generic"]

@@ -119,7 +119,7 @@ def mountain_car_clusters(agent_path: Path, base: Path, resolution: int = 160) -
     coloured by their most probable action."""
     agent = agents.load(agent_path)
     basis = agent.basis
-    (x_lo, v_lo), (x_hi, v_hi) = basis.lo, basis.lo + basis.width
+    (x_lo, v_lo), (x_hi, v_hi) = basis.lo, basis.lo + basis.span
     xs, vs = np.linspace(x_lo, x_hi, resolution), np.linspace(v_lo, v_hi, resolution)
     policy = np.array([[agent.predict(np.array([x, v]))[0] for x in xs] for v in vs])
     fig = Figure(figsize=(7.5, 5.2), layout="constrained")

@@ -277,7 +277,7 @@ def run_episode(
     phi_next,
     q,
     lo,
-    width,
+    span,
     state,
     obs,
     max_steps,
@@ -290,7 +290,7 @@ def run_episode(
     Fills ``record``; returns (status, n, basis, w, scale, learner, phi_s, phi_next, state):
     the arrays are new objects when the basis grew. ``max_steps`` < 0: no cap.
     """
-    s = scale_state(obs, lo, width)
+    s = scale_state(obs, lo, span)
     if is_full(n, w.shape[0], max_features):
         basis, w, scale, learner, phi_s, phi_next = make_room(
             basis, max_features, w, scale, learner, phi_s, phi_next, settings
@@ -299,7 +299,7 @@ def run_episode(
     delta = 0.0
     while True:
         state, reward, terminated = task_step(state, a)
-        s_next = scale_state(task_observe(state), lo, width)
+        s_next = scale_state(task_observe(state), lo, span)
         if is_full(n, w.shape[0], max_features):
             basis, w, scale, learner, phi_s, phi_next = make_room(
                 basis, max_features, w, scale, learner, phi_s, phi_next, settings

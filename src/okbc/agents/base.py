@@ -278,7 +278,7 @@ class LinearAgent:
             *self._phi,
             self._q,
             b.lo,
-            b.width,
+            b.span,
             raw.state.copy(),
             obs,
             max_steps,
@@ -294,7 +294,7 @@ class LinearAgent:
 
     def _generic_episode(self, obs: np.ndarray, settings: np.ndarray, record) -> bool:
         b, episode, env = self.basis, self._episode, self.env
-        s = scale_state(obs, b.lo, b.width)
+        s = scale_state(obs, b.lo, b.span)
         self._make_room(settings)
         a, b.n_features = episode.begin_episode(
             b.state, b.n_features, self.w, self._learner, self._phi[0], self._q, s, settings,
@@ -303,7 +303,7 @@ class LinearAgent:
         delta = 0.0
         while True:
             obs, reward, terminated, truncated, _ = env.step(int(a))
-            s_next = scale_state(np.asarray(obs, dtype=np.float64), b.lo, b.width)
+            s_next = scale_state(np.asarray(obs, dtype=np.float64), b.lo, b.span)
             self._make_room(settings)
             phi_s, phi_next = self._phi
             a, b.n_features, delta = episode.transition(
@@ -369,7 +369,7 @@ class LinearAgent:
         if obs.shape != (b.n_dims,):
             raise ValueError(f"obs must have shape ({b.n_dims},), got {obs.shape}")
         phi = np.zeros((self.w.shape[0], b.n_actions))
-        b.kernels.features(b.state, b.n_features, scale_state(obs, b.lo, b.width), phi)
+        b.kernels.features(b.state, b.n_features, scale_state(obs, b.lo, b.span), phi)
         q = np.zeros(b.n_actions)
         K.q_values(phi, b.n_features, self.w, q)
         return q
@@ -398,7 +398,7 @@ class LinearAgent:
             "n_features": b.n_features,
             "n_actions": b.n_actions,
             "lo": b.lo.tolist(),
-            "high": (b.lo + b.width).tolist(),
+            "high": (b.lo + b.span).tolist(),
             "episodes_done": self.episodes_done,
         }
         arrays = {f"basis.{k}": v for k, v in b.arrays().items()}

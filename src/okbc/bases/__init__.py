@@ -1,10 +1,17 @@
 """Bases: features phi(s, a) for linear Q-functions (the contract: :mod:`okbc.bases.base`)."""
 
-from okbc.bases.base import Basis
+from okbc.bases.base import Basis, FixedBasis
 from okbc.bases.fourier import Fourier
 from okbc.bases.kernel_clustering import KernelClustering
+from okbc.bases.rbf import RBF
+from okbc.bases.tile_coding import TileCoding
 
 # The registry the CLI, configs, ``okbc info``, figures and contract tests read.
-BASES: dict[str, type[Basis]] = {cls.name: cls for cls in (KernelClustering, Fourier)}
+BASES: dict[str, type[Basis]] = {
+    KernelClustering.name: KernelClustering,
+    Fourier.name: Fourier,
+    TileCoding.name: TileCoding,
+    RBF.name: RBF,
+}
 
-__all__ = ["BASES", "Basis", "Fourier", "KernelClustering"]
+__all__ = ["BASES", "RBF", "Basis", "FixedBasis", "Fourier", "KernelClustering", "TileCoding"]

@@ -83,7 +83,7 @@ class Basis:
                 f"this {type(self).__name__} is already bound to an agent; make a new one"
             )
         self.lo, high = resolve_bounds(observation_space, self.state_bounds)
-        self.width = high - self.lo
+        self.span = high - self.lo  # states are scaled by (obs - lo) / span
         self.n_dims = self.lo.shape[0]
         self.n_actions = int(n_actions)
         self._allocate()
@@ -174,9 +174,9 @@ def resolve_bounds(observation_space: spaces.Space, state_bounds) -> tuple[np.nd
 
 
 @njit(cache=True)
-def scale_state(obs, lo, width):
+def scale_state(obs, lo, span):
     """Observation -> state scaled to [0, 1] per dimension (values beyond the bounds are kept)."""
-    return (obs - lo) / width
+    return (obs - lo) / span
 
 
 @njit(cache=True)
@@ -186,3 +186,38 @@ def grow_rows(array, capacity, fill):
     grown = np.full(shape, fill, dtype=array.dtype)
     grown[: array.shape[0]] = array
     return grown
+
+
+@njit(cache=True)
+def fixed_adapt(state, n, s, a, phi_s, td_error):
+    """``adapt`` of a fixed basis: it learns nothing from visits."""
+    return n, -1
+
+
+@njit(cache=True)
+def fixed_grow(state, capacity):
+    """``grow`` of a fixed basis: never called, it is allocated at its final size."""
+    return state
+
+
+class FixedBasis(Basis):
+    """A basis whose features never change: allocated at its final size by ``_allocate``
+    (which sets ``state`` and ``n_features``), nothing learned to save."""
+
+    @property
+    def capacity(self) -> int:
+        return self.n_features
+
+    @property
+    def max_features(self) -> int:
+        return self.n_features
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {}  # rebuilt from the parameters
+
+    def set_state(self, arrays: dict[str, np.ndarray], n_features: int) -> None:
+        if n_features != self.n_features:
+            raise ValueError(
+                f"a saved {type(self).__name__} basis has {n_features} features, "
+                f"expected {self.n_features}"
+            )

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from okbc.bases.base import Basis, BasisKernels
+from okbc.bases.base import BasisKernels, FixedBasis, fixed_adapt, fixed_grow
 from okbc.validation import check_choice, check_int
 
 STEP_SCALINGS = ("norm", "none")
@@ -61,22 +61,12 @@ def refresh(state, j, s, phi):
     phi[j, a] = cosine(coefficients, i, s)
 
 
-@njit(cache=True)
-def adapt(state, n, s, a, phi_s, td_error):
-    return n, -1  # a fixed basis learns nothing from visits
-
-
-@njit(cache=True)
-def grow(state, capacity):
-    return state  # never called: a Fourier basis is allocated at its final size
-
-
 def coefficient_matrix(order: int, n_dims: int) -> np.ndarray:
     """Every integer vector in {0..order}^n_dims, one per row, in lexicographic order."""
     return np.array(list(itertools.product(range(order + 1), repeat=n_dims)), dtype=np.float64)
 
 
-class Fourier(Basis):
+class Fourier(FixedBasis):
     """Full Fourier basis of order ``order`` over the scaled state, one block per action.
 
     Parameters
@@ -94,7 +84,7 @@ class Fourier(Basis):
     default_alpha = 0.01  # RL-Library's Fourier SARSA(lambda) agent
     name = "fourier"
     title = "Fourier"
-    kernels = BasisKernels(features, refresh, adapt, grow)
+    kernels = BasisKernels(features, refresh, fixed_adapt, fixed_grow)
 
     @classmethod
     def label(cls, settings: dict[str, Any]) -> str:
@@ -111,14 +101,6 @@ class Fourier(Basis):
         self.state = (self.coefficients,)
         self.n_features = self.coefficients.shape[0] * self.n_actions
 
-    @property
-    def capacity(self) -> int:
-        return self.n_features
-
-    @property
-    def max_features(self) -> int:
-        return self.n_features
-
     def step_scale(self) -> np.ndarray:
         if self.step_scaling == "none":
             return np.ones(self.n_features)
@@ -129,12 +111,3 @@ class Fourier(Basis):
     def get_params(self) -> dict[str, Any]:
         bounds = None if self.state_bounds is None else self.state_bounds.tolist()
         return {"order": self.order, "step_scaling": self.step_scaling, "state_bounds": bounds}
-
-    def arrays(self) -> dict[str, np.ndarray]:
-        return {}  # rebuilt from the parameters
-
-    def set_state(self, arrays: dict[str, np.ndarray], n_features: int) -> None:
-        if n_features != self.n_features:
-            raise ValueError(
-                f"a saved Fourier basis has {n_features} features, expected {self.n_features}"
-            )

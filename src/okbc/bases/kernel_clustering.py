@@ -316,12 +316,12 @@ class KernelClustering(Basis):
     @property
     def centroids(self) -> np.ndarray:
         """mu_j of every cluster, in observation units, shape (n_clusters, n_dims)."""
-        return self.lo + self.state[MU][: self.n_features] * self.width
+        return self.lo + self.state[MU][: self.n_features] * self.span
 
     @property
     def variances(self) -> np.ndarray:
         """Diagonal of Sigma_j of every cluster, in observation units squared."""
-        return self.state[VARIANCE][: self.n_features] * self.width**2
+        return self.state[VARIANCE][: self.n_features] * self.span**2
 
     @property
     def action_probabilities(self) -> np.ndarray:

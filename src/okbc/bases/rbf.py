@@ -1,0 +1,132 @@
+"""Gaussian radial basis functions on a regular grid (Sutton & Barto 2018, Section 9.5.5).
+
+For states scaled to [0, 1]^d, ``n_centers`` centres per dimension at 0, 1/(n - 1), ..., 1
+(the grid's product: n^d centres), each with the isotropic Gaussian
+
+    phi_i(s) = exp(-||s - c_i||^2 / (2 width^2)),
+
+with one weight vector per action, as for the Fourier basis (feature ``a * B + i`` is centre i
+of action a's block). ``normalized=True`` divides each feature by the sum over the centres
+(normalised RBFs: the features sum to 1, a smooth partition of unity).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from typing import Any
+
+import numpy as np
+from numba import njit
+
+from okbc.bases.base import BasisKernels, FixedBasis, fixed_adapt, fixed_grow
+from okbc.validation import check_in_range, check_int
+
+
+@njit(cache=True)
+def gaussian(centres, i, s, inverse_two_variance):
+    distance = 0.0
+    for d in range(s.shape[0]):
+        diff = s[d] - centres[i, d]
+        distance += diff * diff
+    return math.exp(-distance * inverse_two_variance)
+
+
+@njit(cache=True)
+def normalizer(state, s):
+    """The sum over centres when normalised, else 1."""
+    centres, constants = state
+    c = constants[0]
+    if not c.normalized:
+        return 1.0
+    total = 0.0
+    for i in range(centres.shape[0]):
+        total += gaussian(centres, i, s, c.inverse_two_variance)
+    return total if total > 0.0 else 1.0
+
+
+@njit(cache=True)
+def features(state, n, s, phi):
+    centres, constants = state
+    c = constants[0]
+    block = centres.shape[0]
+    total = normalizer(state, s)
+    phi[:n] = 0.0
+    for i in range(block):
+        value = gaussian(centres, i, s, c.inverse_two_variance) / total
+        for a in range(phi.shape[1]):
+            phi[a * block + i, a] = value
+
+
+@njit(cache=True)
+def refresh(state, j, s, phi):
+    centres, constants = state
+    a, i = divmod(j, centres.shape[0])
+    phi[j] = 0.0
+    phi[j, a] = gaussian(centres, i, s, constants[0].inverse_two_variance) / normalizer(state, s)
+
+
+CONSTANT_FIELDS = np.dtype([("inverse_two_variance", np.float64), ("normalized", np.bool_)])
+
+
+class RBF(FixedBasis):
+    """Gaussian radial basis functions on a regular grid over the scaled state, per action.
+
+    Parameters
+    ----------
+    n_centers : int >= 2, default 5
+        Centres per dimension, evenly spaced over [0, 1] (n_centers^d per action).
+    width : float > 0 or None, default None
+        Standard deviation of each Gaussian in scaled units; ``None`` takes the grid spacing,
+        1 / (n_centers - 1).
+    normalized : bool, default False
+        Divide the features by their sum over the centres (normalised RBFs).
+    state_bounds : sequence of (low, high) pairs or None
+        Bounds that scale states to [0, 1]; ``None`` takes the observation space's, which must
+        then be finite.
+    """
+
+    default_alpha = 0.05
+    name = "rbf"
+    title = "RBF"
+    kernels = BasisKernels(features, refresh, fixed_adapt, fixed_grow)
+
+    @classmethod
+    def label(cls, settings: dict[str, Any]) -> str:
+        normalized = "normalised " if settings.get("normalized") else ""
+        return f"{normalized}RBF {settings.get('n_centers', 5)} per dimension"
+
+    def __init__(
+        self,
+        n_centers: int = 5,
+        width: float | None = None,
+        normalized: bool = False,
+        state_bounds=None,
+    ) -> None:
+        super().__init__(state_bounds)
+        self.n_centers = check_int("n_centers", n_centers, 2)
+        self.width = (
+            None if width is None else check_in_range("width", width, 0.0, math.inf, low_open=True)
+        )
+        if not isinstance(normalized, bool):
+            raise TypeError(f"normalized must be true or false, got {normalized!r}")
+        self.normalized = normalized
+
+    def _allocate(self) -> None:
+        axis = np.linspace(0.0, 1.0, self.n_centers)
+        self.centres = np.array(list(itertools.product(axis, repeat=self.n_dims)))
+        width = self.width if self.width is not None else 1.0 / (self.n_centers - 1)
+        constants = np.zeros(1, dtype=CONSTANT_FIELDS)
+        constants["inverse_two_variance"] = 1.0 / (2.0 * width * width)
+        constants["normalized"] = self.normalized
+        self.state = (self.centres, constants)
+        self.n_features = self.centres.shape[0] * self.n_actions
+
+    def get_params(self) -> dict[str, Any]:
+        bounds = None if self.state_bounds is None else self.state_bounds.tolist()
+        return {
+            "n_centers": self.n_centers,
+            "width": self.width,
+            "normalized": self.normalized,
+            "state_bounds": bounds,
+        }

@@ -377,3 +377,47 @@ def test_a_diverging_run_is_recorded_not_fatal(tmp_path):
     assert result.diverged_runs == 2
     text = (tmp_path / "runs" / "run-0000.csv").read_text()
     assert text.splitlines()[1].split(",")[2] == "nan"
+
+
+@pytest.mark.parametrize("label", ["/abs/path", "../../escape", "a/b", "..", 5])
+def test_a_label_is_a_name_not_a_path(label):
+    with pytest.raises((ValueError, TypeError), match="label must be"):
+        Experiment(task="mountain_car", basis="fourier", label=label)
+
+
+def test_bad_workers_are_refused_before_anything_is_written(tmp_path, capsys):
+    out = tmp_path / "out"
+    with pytest.raises(SystemExit) as exit_info:
+        main(["run", "--task", "mountain_car", "--basis", "fourier", "--workers", "-1",
+              "--out", str(out)])  # fmt: skip
+    assert exit_info.value.code == 2
+    assert "workers must be an int >= 1" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_results_honour_the_umask_and_only_okbcs_temporaries_are_cleared(tmp_path):
+    exp = Experiment(task="mountain_car", basis="fourier", episodes=1, runs=1,
+                     settings={"max_steps": 50})  # fmt: skip
+    out = tmp_path / "out"
+    (out / "runs").mkdir(parents=True)
+    (out / ".my-notes.tmp").write_text("mine")
+    (out / "runs" / ".okbc-run-0000.csv.abc.tmp").write_text("a crash's leftover")
+    previous = os.umask(0o022)
+    try:
+        run_experiment(exp, out, workers=1)
+    finally:
+        os.umask(previous)
+    assert (out / ".my-notes.tmp").read_text() == "mine"
+    assert not list((out / "runs").glob(".okbc-*.tmp"))
+    for path in (out / "config.json", out / "runs" / "run-0000.csv", out / "episodes.csv"):
+        assert path.stat().st_mode & 0o777 == 0o644, path
+
+
+def test_plot_refuses_a_bad_smoothing_window_and_accepts_a_long_one(tmp_path, capsys):
+    exp = Experiment(task="mountain_car", basis="fourier", episodes=3, runs=2,
+                     settings={"max_steps": 50})  # fmt: skip
+    run_experiment(exp, tmp_path / "out", workers=1)
+    with pytest.raises(SystemExit) as exit_info:
+        main(["plot", str(tmp_path / "out"), "--smooth", "-5"])
+    assert exit_info.value.code == 2 and "--smooth must be an int >= 1" in capsys.readouterr().err
+    assert main(["plot", str(tmp_path / "out"), "--smooth", "1000"]) == 0

@@ -11,14 +11,22 @@ from typing import IO
 
 import numpy as np
 
+# Temporary files okbc writes (and only those: a crash's leftovers are removed by this prefix).
+TEMPORARY_PREFIX = ".okbc-"
+_UMASK = os.umask(0)
+os.umask(_UMASK)  # read, not changed: files get the mode the user's umask gives any new file
+
 
 @contextlib.contextmanager
 def atomic_open(path: Path, mode: str = "w") -> Iterator[IO]:
     """Write to a temporary file beside ``path``, then rename it over ``path`` on success."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    fd, tmp = tempfile.mkstemp(
+        dir=path.parent, prefix=f"{TEMPORARY_PREFIX}{path.name}.", suffix=".tmp"
+    )
     try:
+        os.fchmod(fd, 0o666 & ~_UMASK)  # mkstemp's 0600 would keep shared results private
         with os.fdopen(fd, mode) as f:
             yield f
             f.flush()
@@ -41,6 +49,7 @@ def atomic_savez(path: Path, **arrays) -> None:
 
 
 def remove_stale_temporaries(folder: Path) -> None:
-    """Delete the temporary files that writes interrupted by a crash left behind."""
-    for tmp in Path(folder).glob(".*.tmp"):
+    """Delete the temporary files that okbc's writes interrupted by a crash left behind (its
+    own prefix only: a user's ``.notes.tmp`` is not okbc's)."""
+    for tmp in Path(folder).glob(f"{TEMPORARY_PREFIX}*.tmp"):
         tmp.unlink(missing_ok=True)

@@ -18,6 +18,7 @@ from okbc.experiments import Experiment, load_results, run_experiment
 from okbc.experiments.config import DEFAULT_LEARNER, parameters, parse_assignments
 from okbc.experiments.runner import agent_file
 from okbc.experiments.sweep import load_sweep, load_sweep_folder, run_sweep, sensitivity_table
+from okbc.validation import check_int
 
 # The experiment's fields that a config file or a flag may set (settings go in [settings]).
 EXPERIMENT_KEYS = tuple(f.name for f in dataclasses.fields(Experiment) if f.name != "settings")
@@ -81,7 +82,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     plot.add_argument("folders", nargs="+", type=Path, metavar="DIR")
     plot.add_argument("--out", type=Path, help="figures folder (default: DIR/figures of the first)")
-    plot.add_argument("--smooth", type=int, default=1, help="moving-average window, in episodes")
+    plot.add_argument(
+        "--smooth", type=int, default=1, help="moving-average window in episodes, >= 1"
+    )
     plot.set_defaults(command=cmd_plot)
 
     reproduce = commands.add_parser(
@@ -180,6 +183,7 @@ def plot_sweep(folder: Path, out: Path) -> list[Path]:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
+    check_int("--smooth", args.smooth, 1)
     out = args.out or args.folders[0] / "figures"
     sweeps = [f for f in args.folders if (f / "sweep.json").exists()]
     written = [path for folder in sweeps for path in plot_sweep(folder, out)]

@@ -84,6 +84,7 @@ class Experiment:
         check_int("episodes", self.episodes, 1)
         check_int("runs", self.runs, 1)
         check_int("seed", self.seed, 0)
+        check_label(self.label)
         if not isinstance(self.settings, dict):
             raise TypeError(f"settings must be a table of name = value, got {self.settings!r}")
         owners = setting_owners(self.task, self.basis, self.learner)
@@ -142,6 +143,23 @@ class Experiment:
     def from_dict(cls, data: dict[str, Any]) -> Experiment:
         check_keys("experiment field", data, {f.name for f in dataclasses.fields(cls)})
         return cls(**data)
+
+
+def check_label(label: object) -> str:
+    """A label names the method in figures and, by default, its results folder: a plain name,
+    never a path."""
+    if not isinstance(label, str):
+        raise TypeError(f"label must be a string, got {label!r}")
+    if "/" in label or "\\" in label or label in (".", "..") or "\0" in label:
+        raise ValueError(
+            f"label must be a name without path separators and not '.' or '..', got {label!r}"
+        )
+    return label
+
+
+def check_workers(workers: object) -> int | None:
+    """``None`` (all cores) or a positive number of worker processes."""
+    return None if workers is None else check_int("workers", workers, 1)
 
 
 def parse_value(text: str) -> Any:

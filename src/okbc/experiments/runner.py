@@ -38,7 +38,7 @@ import okbc
 from okbc._io import atomic_write_text, remove_stale_temporaries
 from okbc.agents import DivergenceError
 from okbc.agents.base import RECORD_KEYS
-from okbc.experiments.config import Experiment
+from okbc.experiments.config import Experiment, check_workers
 
 COLUMNS = ("run", *RECORD_KEYS)
 # Columns written as integers (``nan`` once a run has diverged); the rest as floats.
@@ -251,6 +251,7 @@ def run_experiments(
     ``workers``: processes (default: the machine's cores, at most one per pending run); 1 runs
     everything in this process. Returns each experiment's records, in order.
     """
+    check_workers(workers)  # before anything is written
     for exp, out in jobs:
         resolved = {"resolved_settings": exp.resolved_settings()}
         claim_folder(Path(out), "experiment", exp.to_dict(), "runs", resolved)

@@ -48,7 +48,7 @@ from typing import Any
 import numpy as np
 
 from okbc._io import atomic_write_text
-from okbc.experiments.config import Experiment, setting_defaults
+from okbc.experiments.config import Experiment, check_workers, setting_defaults
 from okbc.experiments.results import failure_steps
 from okbc.experiments.runner import (
     COLUMNS,
@@ -178,6 +178,7 @@ def run_sweep(
 ) -> Path:
     """Run (or finish) ``sweep`` into ``out``; returns the path of summary.csv."""
     out = Path(out)
+    check_workers(workers)  # before anything is written
     if scheduler is not None:
         _import_distributed()  # before any work: a missing extra is a clear error
     claim_folder(out, "sweep", sweep.to_dict(), "units")

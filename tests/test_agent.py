@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+import io
+import json
+import re
+import zipfile
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -11,6 +16,7 @@ from gymnasium.envs.classic_control import MountainCarEnv
 import okbc  # noqa: F401
 from okbc.agents import DivergenceError, SarsaLambda, sarsa_lambda
 from okbc.agents import _kernels as K
+from okbc.agents.base import AgentFileError
 from okbc.bases import Fourier, KernelClustering
 
 
@@ -295,3 +301,69 @@ def test_the_2009_rlglue_fourier_agent_by_hand_over_three_steps():
     scaled = Fourier(order=3)
     scaled.bind(spaces.Box(-np.ones(2), np.ones(2), dtype=np.float64), 3)
     assert scaled.step_scale().min() < 1.0  # while "norm" scales by 1/||c||
+
+
+def crafted(path, tmp_path, change):
+    """A copy of a saved agent file with ``change(meta, arrays)`` applied."""
+    with np.load(path) as data:
+        arrays = dict(data)
+    meta = json.loads(str(arrays.pop("meta")))
+    change(meta, arrays)
+    out = tmp_path / "crafted.npz"
+    np.savez(out, meta=np.array(json.dumps(meta)), **arrays)
+    return out
+
+
+def _set(key, value):
+    def change(meta, arrays):
+        if key in arrays or key.startswith(("basis.", "learner.")):
+            arrays[key] = value(arrays[key]) if callable(value) else value
+        else:
+            meta[key] = value
+
+    return change
+
+
+@pytest.mark.parametrize(
+    ("change", "field"),
+    [
+        (_set("n_features", 10**10), "n_features"),
+        (_set("n_features", -1), "n_features"),
+        (_set("n_actions", 2), "counts"),
+        (_set("n_actions", "3"), "n_actions"),
+        (_set("lo", [0.0]), "lo/high"),
+        (_set("high", [-5.0, -5.0]), "lo/high"),
+        (_set("basis.mu", lambda a: a[:10]), "mu"),
+        (_set("w", lambda a: a[:10]), "'w'"),
+        (_set("w", lambda a: a.astype(str)), "'w'"),
+        (_set("rng", lambda a: a.astype(float)), "'rng'"),
+        (_set("basis.variance", lambda a: np.zeros_like(a)), "variances"),
+        (_set("basis.totals", lambda a: -a), "totals"),
+        (_set("w", lambda a: np.full_like(a, np.nan)), "non-finite"),
+        (_set("params", {"alpha": -1}), "alpha"),
+        (_set("learner", "os.system"), "'os.system'"),
+    ],
+)
+def test_a_crafted_agent_file_is_refused_naming_the_field(tmp_path, change, field):
+    agent = SarsaLambda(gym.make("okbc/MountainCar-v0"), KernelClustering(), seed=0)
+    agent.learn(episodes=2)
+    path = crafted(agent.save(tmp_path / "agent.npz"), tmp_path, change)
+    with pytest.raises(AgentFileError, match=re.escape(field)):
+        SarsaLambda.load(path)
+
+
+def test_an_array_header_claiming_terabytes_is_refused_before_reading(tmp_path):
+    agent = SarsaLambda(gym.make("okbc/MountainCar-v0"), Fourier(), seed=0)
+    path = agent.save(tmp_path / "agent.npz")
+    with zipfile.ZipFile(path) as archive:
+        members = {i.filename: archive.read(i) for i in archive.infolist()}
+    header = io.BytesIO()
+    np.lib.format.write_array_header_1_0(
+        header, {"descr": "<f8", "fortran_order": False, "shape": (10**13,)}
+    )
+    members["w.npy"] = header.getvalue()  # a header (with its magic) and no data
+    with zipfile.ZipFile(path, "w") as archive:
+        for name, data in members.items():
+            archive.writestr(name, data)
+    with pytest.raises(AgentFileError, match=r"array 'w' claims shape \(10000000000000,\)"):
+        SarsaLambda.load(path)

@@ -420,14 +420,13 @@ class LinearAgent:
         meta, arrays = read_agent_file(path)
         learner_cls = LEARNERS.get(meta["learner"])
         if learner_cls is None or not issubclass(learner_cls, cls):
-            raise ValueError(
+            raise AgentFileError(
                 f"{path} holds a {meta['learner']!r} agent, not a {cls.__name__}; "
                 f"okbc.agents.load reads any of {sorted(LEARNERS)}"
             )
         basis_cls = {c.__name__: c for c in BASES.values()}.get(meta["basis"]["name"])
         if basis_cls is None:
-            raise ValueError(f"{path}: unknown basis {meta['basis']['name']!r}")
-        basis = basis_cls(**meta["basis"]["params"])
+            raise AgentFileError(f"{path}: unknown basis {meta['basis']['name']!r}")
         bounds = np.array([meta["lo"], meta["high"]], dtype=np.float64).T
         space = spaces.Box(bounds[:, 0], bounds[:, 1], dtype=np.float64)
         if env is not None:
@@ -438,12 +437,16 @@ class LinearAgent:
                     f"{meta['n_actions']} actions; this env has {observation_space.shape[0]} and "
                     f"{n_actions}"
                 )
-        params = dict(meta["params"])
-        agent = learner_cls(None, basis, **params)
-        basis.bind(space, meta["n_actions"])
-        basis.set_state(
-            {k[6:]: v for k, v in arrays.items() if k.startswith("basis.")}, meta["n_features"]
-        )
+        try:  # the classes check their own settings, the basis its arrays
+            basis = basis_cls(**meta["basis"]["params"])
+            agent = learner_cls(None, basis, **meta["params"])
+            basis.bind(space, meta["n_actions"])
+            basis.set_state(
+                {k[6:]: v for k, v in arrays.items() if k.startswith("basis.")},
+                meta["n_features"],
+            )
+        except (TypeError, ValueError) as exc:
+            raise AgentFileError(f"{path}: {exc}") from exc
         agent._allocate()
         capacity = basis.capacity
         expected = {
@@ -456,10 +459,14 @@ class LinearAgent:
             saved = arrays.get(name)
             if saved is None or saved.dtype != fresh.dtype or saved.shape != fresh.shape:
                 got = "missing" if saved is None else f"{saved.dtype} {saved.shape}"
-                raise ValueError(
+                raise AgentFileError(
                     f"{path}: array {name!r} must be {fresh.dtype} of shape {fresh.shape} for a "
                     f"basis of capacity {capacity}, got {got}"
                 )
+            if saved.dtype.kind == "f" and not np.isfinite(saved).all():
+                raise AgentFileError(f"{path}: array {name!r} holds non-finite values")
+        if not (arrays["scale"] > 0).all():
+            raise AgentFileError(f"{path}: array 'scale' must be positive")
         agent.w, agent.scale, agent._rng = arrays["w"], arrays["scale"], arrays["rng"]
         agent.arrays = {k: arrays[f"learner.{k}"] for k in agent.array_names}
         agent.episodes_done = meta["episodes_done"]
@@ -506,22 +513,97 @@ def compiled_task_of(env: gym.Env):
     return task._replace(max_steps=min(caps) if caps else None), None
 
 
+class AgentFileError(ValueError):
+    """A saved agent file that okbc refuses to read: it names the file and the bad field."""
+
+
+# What a saved agent may hold: a file is refused before loading an array past these.
+MAX_ARRAY_BYTES = 1 << 32
+_ARRAY_KINDS = "fiub"  # float, int, unsigned, bool: never objects, strings or structures
+_META_TYPES = {
+    "format": str,
+    "learner": str,
+    "params": dict,
+    "basis": dict,
+    "n_features": int,
+    "n_actions": int,
+    "lo": list,
+    "high": list,
+    "episodes_done": int,
+}
+
+
+def _array_headers(path: Path) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+    """Every array's (shape, dtype) from its .npy header, without reading its data."""
+    headers = {}
+    with zipfile.ZipFile(path) as archive:
+        for info in archive.infolist():
+            name = info.filename.removesuffix(".npy")
+            with archive.open(info) as f:
+                version = np.lib.format.read_magic(f)
+                if version == (1, 0):
+                    shape, _, dtype = np.lib.format.read_array_header_1_0(f)
+                elif version == (2, 0):
+                    shape, _, dtype = np.lib.format.read_array_header_2_0(f)
+                else:
+                    raise ValueError(f"array {name!r} has .npy format {version}")
+            headers[name] = (shape, dtype)
+    return headers
+
+
 def read_agent_file(path: Path) -> tuple[dict, dict[str, np.ndarray]]:
+    """The meta data and arrays of a saved agent, each checked for what it may be before it is
+    read (an array's header before its data), so a crafted file is refused, never obeyed."""
+    try:
+        headers = _array_headers(path)
+    except FileNotFoundError:
+        raise
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError) as exc:
+        raise AgentFileError(f"{path} is not a readable okbc agent file ({exc})") from exc
+    for name, (shape, dtype) in headers.items():
+        size = int(np.prod(shape, dtype=np.float64)) * dtype.itemsize
+        if name != "meta" and dtype.kind not in _ARRAY_KINDS:
+            raise AgentFileError(f"{path}: array {name!r} has dtype {dtype}, not a number")
+        if size > MAX_ARRAY_BYTES:
+            raise AgentFileError(
+                f"{path}: array {name!r} claims shape {shape} ({size:,} bytes), more than "
+                f"{MAX_ARRAY_BYTES:,}"
+            )
     try:
         with np.load(path, allow_pickle=False) as data:
             arrays = {k: data[k] for k in data.files}
-    except FileNotFoundError:
-        raise
     except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
-        raise ValueError(f"{path} is not a readable okbc agent file ({exc})") from exc
+        raise AgentFileError(f"{path} is not a readable okbc agent file ({exc})") from exc
     try:
         meta = json.loads(str(arrays.pop("meta")))
         is_agent = isinstance(meta, dict) and meta.get("format") == FILE_FORMAT
     except (KeyError, json.JSONDecodeError) as exc:
-        raise ValueError(f"{path} is not an okbc agent file ({exc})") from exc
+        raise AgentFileError(f"{path} is not an okbc agent file ({exc})") from exc
     if not is_agent:
-        raise ValueError(f"{path} is not an okbc agent file (expected format {FILE_FORMAT})")
+        raise AgentFileError(f"{path} is not an okbc agent file (expected format {FILE_FORMAT})")
+    for field, kind in _META_TYPES.items():
+        value = meta.get(field)
+        if not isinstance(value, kind) or isinstance(value, bool):
+            raise AgentFileError(f"{path}: meta field {field!r} must be a {kind.__name__}, got "
+                                 f"{value!r}")  # fmt: skip
+    if meta["n_features"] < 0 or meta["n_actions"] < 1 or meta["episodes_done"] < 0:
+        raise AgentFileError(
+            f"{path}: meta n_features={meta['n_features']}, n_actions={meta['n_actions']}, "
+            f"episodes_done={meta['episodes_done']} out of range"
+        )
+    try:
+        bounds = np.array([meta["lo"], meta["high"]], dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise AgentFileError(f"{path}: meta lo/high are not lists of numbers ({exc})") from exc
+    if bounds.ndim != 2 or bounds.shape[1] < 1 or not np.isfinite(bounds).all() or not (
+        bounds[0] < bounds[1]
+    ).all():  # fmt: skip
+        raise AgentFileError(f"{path}: meta lo/high must be finite with lo < high, got {bounds}")
+    if not isinstance(meta["basis"].get("name"), str) or not isinstance(
+        meta["basis"].get("params"), dict
+    ):  # fmt: skip
+        raise AgentFileError(f"{path}: meta basis must hold a name and params")
     missing = {"w", "scale", "rng"} - set(arrays)
     if missing:
-        raise ValueError(f"{path} is an incomplete okbc agent file: missing {sorted(missing)}")
+        raise AgentFileError(f"{path} is an incomplete okbc agent file: missing {sorted(missing)}")
     return meta, arrays

@@ -354,6 +354,38 @@ class KernelClustering(Basis):
         return {k: state[k] for k in LEARNED}
 
     def set_state(self, arrays: dict[str, np.ndarray], n_features: int) -> None:
-        learned = {k: np.ascontiguousarray(arrays[k], dtype=np.float64) for k in LEARNED}
+        """Restore learned arrays (from :meth:`arrays`, a snapshot or a file), after checking
+        every one against the bound basis: numba indexes them without bounds checks."""
+        missing = sorted(set(LEARNED) - set(arrays))
+        if missing:
+            raise ValueError(f"KernelClustering state lacks {missing}")
+        capacity = np.shape(arrays["mu"])[0] if np.ndim(arrays["mu"]) else -1
+        shapes = {
+            "mu": (capacity, self.n_dims),
+            "variance": (capacity, self.n_dims),
+            "counts": (capacity, self.n_actions),
+            "totals": (capacity,),
+        }
+        for name, shape in shapes.items():
+            array = arrays[name]
+            if array.dtype != np.float64 or array.shape != shape or capacity < 1:
+                raise ValueError(
+                    f"KernelClustering array {name!r} must be float64 of shape {shape}, got "
+                    f"{array.dtype} {array.shape}"
+                )
+        n, most = n_features, min(capacity, self.max_features)
+        if not 0 <= n <= most:
+            raise ValueError(f"KernelClustering n_features={n} must be in [0, {most}]")
+        used = {name: arrays[name][:n] for name in LEARNED}
+        if not all(np.isfinite(a).all() for a in used.values()):
+            raise ValueError("KernelClustering arrays hold non-finite values")
+        if (used["variance"] <= 0).any() or (used["counts"] < 0).any():
+            raise ValueError("KernelClustering variances must be > 0 and counts >= 0")
+        if (
+            not np.allclose(used["counts"].sum(axis=1), used["totals"])
+            or (used["totals"] <= 0).any()
+        ):
+            raise ValueError("KernelClustering totals must be positive sums of the counts")
+        learned = {k: np.ascontiguousarray(arrays[k]) for k in LEARNED}
         self.state = tuple(self.named_state._replace(**learned))
-        self.n_features = int(n_features)
+        self.n_features = int(n)

@@ -32,7 +32,25 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, TypeError, OSError, ImportError, tomllib.TOMLDecodeError) as exc:
         parser.exit(2, f"okbc: error: {exc}\n")
     except KeyboardInterrupt:
-        parser.exit(130, "okbc: interrupted; run the same command again to resume\n")
+        parser.exit(130, INTERRUPTED)
+    except SystemError as exc:  # a Ctrl-C inside numba-compiled code arrives wrapped in this
+        if not _interrupted(exc):
+            raise
+        parser.exit(130, INTERRUPTED)
+
+
+INTERRUPTED = "okbc: interrupted; finished runs are saved: run the same command again to resume\n"
+
+
+def _interrupted(exc: BaseException | None) -> bool:
+    """Whether ``exc`` is, or was caused by, a KeyboardInterrupt."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
 
 
 def build_parser() -> argparse.ArgumentParser:

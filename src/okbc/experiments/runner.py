@@ -22,13 +22,12 @@ from __future__ import annotations
 import csv
 import io
 import json
-import multiprocessing
 import os
 import queue
 import subprocess
 import sys
 import time
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, wait
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -38,6 +37,7 @@ import okbc
 from okbc._io import atomic_write_text, remove_stale_temporaries
 from okbc.agents import DivergenceError
 from okbc.agents.base import RECORD_KEYS
+from okbc.experiments import _pool
 from okbc.experiments.config import Experiment, check_workers
 
 COLUMNS = ("run", *RECORD_KEYS)
@@ -281,12 +281,15 @@ def run_experiments(
     return results
 
 
+def _execute_in_worker(experiment: dict, run: int, out: str) -> int:
+    return execute_run(experiment, run, out, _pool.progress_queue)
+
+
 def _run_in_pool(pending: list[tuple[Experiment, Path, int]], workers: int, progress) -> None:
-    context = multiprocessing.get_context()  # each run depends only on its own seed
-    with context.Manager() as manager, ProcessPoolExecutor(workers, mp_context=context) as pool:
-        messages = manager.Queue()
+    messages = _pool.new_queue()  # each run depends only on its own seed
+    with _pool.worker_pool(workers, messages) as pool:
         futures = {
-            pool.submit(execute_run, exp.to_dict(), run, str(out), messages)
+            pool.submit(_execute_in_worker, exp.to_dict(), run, str(out))
             for exp, out, run in pending
         }
         while futures:

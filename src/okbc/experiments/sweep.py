@@ -41,13 +41,14 @@ import json
 import os
 import sys
 import tomllib
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, wait
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from okbc._io import atomic_write_text
+from okbc.experiments._pool import worker_pool
 from okbc.experiments.config import Experiment, check_workers, setting_defaults
 from okbc.experiments.results import failure_steps
 from okbc.experiments.runner import (
@@ -207,7 +208,7 @@ def _run_locally(pending: list[Unit], out: Path, workers: int | None, progress) 
         for unit in pending:
             _finished(out, unit, learn_unit(unit.experiment.to_dict(), unit.run), progress)
         return
-    with ProcessPoolExecutor(workers) as pool:
+    with worker_pool(workers) as pool:
         futures = {pool.submit(learn_unit, u.experiment.to_dict(), u.run): u for u in pending}
         while futures:
             done, _ = wait(futures, return_when=FIRST_COMPLETED)

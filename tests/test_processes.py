@@ -1,0 +1,96 @@
+"""Processes under a user's hands: kill -9 of the owner leaves no worker behind, Ctrl-C stops
+cleanly and at once, with one worker or two, for runs and sweeps."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+OKBC = [sys.executable, "-m", "okbc.cli"]
+LONG_RUN = ["run", "--task", "acrobot", "--basis", "kernel_clustering", "--episodes", "300",
+            "--set", "max_steps=3000"]  # fmt: skip
+
+pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+
+
+def children(pid: int) -> list[int]:
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == pid:
+                found.append(int(entry.name))
+    return found
+
+
+def alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def wait_for(condition, seconds: float) -> bool:
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        if condition():
+            return True
+        time.sleep(0.1)
+    return condition()
+
+
+def start(args, tmp_path):
+    return subprocess.Popen(
+        [*OKBC, *args], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+
+
+@pytest.mark.parametrize("command", ["run", "sweep"])
+def test_kill_9_of_the_owner_leaves_no_worker_and_no_write(tmp_path, command):
+    out = tmp_path / "out"
+    if command == "run":
+        args = [*LONG_RUN, "--runs", "4", "--workers", "2", "--out", str(out)]
+    else:
+        sweep = tmp_path / "sweep.toml"
+        sweep.write_text(
+            'seeds = 2\n[base]\ntask = "acrobot"\nbasis = "kernel_clustering"\nepisodes = 300\n'
+            "[base.settings]\nmax_steps = 3000\n[grid]\nsigma0 = [0.02, 0.03]\n"
+        )
+        args = ["sweep", str(sweep), "--workers", "2", "--out", str(out)]
+    owner = start(args, tmp_path)
+    assert wait_for(lambda: len(children(owner.pid)) >= 2, 60), owner.stderr.read()
+    workers = children(owner.pid)
+    os.kill(owner.pid, signal.SIGKILL)
+    owner.wait()
+    assert wait_for(lambda: not any(alive(p) for p in workers), 10), "workers outlived the owner"
+    snapshot = {p: p.stat().st_mtime_ns for p in out.rglob("*")}
+    time.sleep(1.0)
+    assert {p: p.stat().st_mtime_ns for p in out.rglob("*")} == snapshot  # nothing writes on
+
+
+@pytest.mark.parametrize("workers", ["1", "2"])
+def test_ctrl_c_stops_at_once_with_a_clear_message(tmp_path, workers):
+    out = tmp_path / "out"
+    owner = start([*LONG_RUN, "--runs", "8", "--workers", workers, "--out", str(out)], tmp_path)
+    assert wait_for(lambda: (out / "config.json").exists(), 60)
+    time.sleep(3.0)  # into the runs: compiled code, for one worker
+    helpers = children(owner.pid)
+    sent = time.monotonic()
+    owner.send_signal(signal.SIGINT)
+    _, stderr = owner.communicate(timeout=30)
+    took = time.monotonic() - sent
+    assert owner.returncode == 130, stderr
+    assert "interrupted; finished runs are saved" in stderr
+    assert "Traceback" not in stderr and "SystemError" not in stderr
+    assert took < 5.0, f"took {took:.1f} s to stop"
+    assert wait_for(lambda: not any(alive(p) for p in helpers), 5)

@@ -421,3 +421,15 @@ def test_plot_refuses_a_bad_smoothing_window_and_accepts_a_long_one(tmp_path, ca
         main(["plot", str(tmp_path / "out"), "--smooth", "-5"])
     assert exit_info.value.code == 2 and "--smooth must be an int >= 1" in capsys.readouterr().err
     assert main(["plot", str(tmp_path / "out"), "--smooth", "1000"]) == 0
+
+
+def test_okbc_run_says_how_many_runs_diverged_and_plots_them(tmp_path, capsys):
+    out = tmp_path / "out"
+    args = ["run", "--task", "acrobot", "--basis", "fourier", "--set", "alpha=50.0", "--set",
+            "max_steps=300", "--episodes", "3", "--runs", "2", "--workers", "1"]  # fmt: skip
+    assert main([*args, "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "2 of 2 runs diverged (counted as failures at 300 steps per episode)" in text
+    assert "nan" not in text
+    assert main(["plot", str(out), "--out", str(tmp_path / "figures")]) == 0
+    assert (tmp_path / "figures" / "learning_curves.png").stat().st_size > 5_000

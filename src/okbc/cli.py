@@ -169,11 +169,18 @@ def experiment_from_args(args: argparse.Namespace) -> Experiment:
 def cmd_run(args: argparse.Namespace) -> int:
     exp = experiment_from_args(args)  # refused here, before any work, if anything is off
     out = args.out or Path("results") / exp.name
-    records = run_experiment(exp, out, args.workers)
-    steps = records["steps"]
+    run_experiment(exp, out, args.workers)
+    result = load_results(out)
+    steps = result.scored()  # a diverged run's missing episodes count as failures
+    diverged = (
+        f"; {result.diverged_runs} of {steps.shape[0]} runs diverged (counted as failures "
+        f"at {result.failure_steps:,.0f} steps per episode)"
+        if result.diverged_runs
+        else ""
+    )
     print(
         f"{exp.name}: mean steps per episode {steps.mean():,.1f}, last 10 episodes "
-        f"{steps[:, -10:].mean():,.1f} over {steps.shape[0]} runs; results in {out}"
+        f"{steps[:, -10:].mean():,.1f} over {steps.shape[0]} runs{diverged}; results in {out}"
     )
     return 0
 

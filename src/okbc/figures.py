@@ -71,6 +71,7 @@ def _curve_panels(
             values = result.scored(key)  # a diverged run's steps count as failures
             values = values[np.isfinite(values).all(axis=1)]  # what else a diverged run lacks
             if values.shape[0] == 0:
+                ax.plot([], [], label=f"{method_label(result)}: every run diverged")
                 continue
             mean, low, high = curve_band(smooth(values, window))
             episodes = np.arange(1, mean.shape[0] + 1)

@@ -260,17 +260,25 @@ def row_record(task: Task, key: str, result: Results) -> dict:
         "ci_all": list(ci_all),
         "mean_last10": mean_last,
         "ci_last10": list(ci_last),
-        "basis_size": float(np.nanmean(result.records["basis_size"][:, -1])),
+        "basis_size": _final_basis_size(result),
         "learning_seconds": result.wall_seconds,
     }
 
 
+def _final_basis_size(result: Results) -> float | None:
+    """Mean basis size at the end over the runs that reached it (None: every run diverged)."""
+    final = result.records["basis_size"][:, -1]
+    final = final[np.isfinite(final)]
+    return float(final.mean()) if final.size else None
+
+
 def _row(record: dict) -> str:
+    size = "—" if record["basis_size"] is None else f"{record['basis_size']:,.0f}"
     return (
         f"| {record['label']} | {_interval_text(record['mean_all'], record['ci_all'])} "
         f"| {_interval_text(record['mean_last10'], record['ci_last10'])} "
         f"| diverged {record['n_diverged']}/{record['n_runs']} "
-        f"| {record['basis_size']:,.0f} | {record['learning_seconds']:,.0f} |"
+        f"| {size} | {record['learning_seconds']:,.0f} |"
     )
 
 
@@ -284,6 +292,7 @@ def claim_record(claim: str, task: Task, results: dict, baseline: str, last: int
         "claim": claim,
         "task": task.key,
         "baseline": baseline,
+        "baseline_label": results[task.key, baseline].experiment.label,
         "metric": metric,
         "clustering_mean": float(a.mean()),
         "baseline_mean": float(b.mean()),
@@ -306,7 +315,7 @@ def _claim_line(task: Task, record: dict) -> str:
     )
     return (
         f"{task.title}, {record['metric']} ({task.better} is better): kernel clustering "
-        f"{record['clustering_mean']:,.0f} vs {method(record['baseline']).label} "
+        f"{record['clustering_mean']:,.0f} vs {record['baseline_label']} "
         f"{record['baseline_mean']:,.0f}; difference {record['difference']:+,.0f}, 95% CI "
         f"[{low:+,.0f}, {high:+,.0f}], permutation p = {record['p_value']:.3g}, Cliff's δ = "
         f"{record['cliffs_delta']:+.2f} → **{record['verdict']}**{power}"
@@ -357,7 +366,8 @@ def _claims_section(records: list[dict], tasks=TASKS) -> list[str]:
                 continue
             supported = all(r["verdict"] == "supported" for r in rows)
             overall = "supported" if supported else "not supported"
-            lines.append(f"**{name}** — {text}; against {method(baseline).label}: **{overall}**.\n")
+            against = method(baseline).short
+            lines.append(f"**{name}** — {text}; against {against}: **{overall}**.\n")
             lines += [f"- {_claim_line(by_key[r['task']], r)}" for r in rows]
             lines.append("")
     return lines

@@ -75,8 +75,8 @@ METHODS = (
         "fourier_norm",
         "fourier",
         {"alpha": 0.01},
-        "O(3) Fourier, α/‖c‖ (Konidaris et al.), α = 0.01, ε = 0",
-        "O(3) Fourier, α/‖c‖",
+        "O(3) Fourier, α ÷ ‖c‖ (Konidaris et al.), α = 0.01, ε = 0",
+        "O(3) Fourier, α ÷ ‖c‖",
     ),
 )
 BASELINES = ("fourier_2009", "fourier_norm")  # what the clustering's claims are measured against

@@ -131,8 +131,8 @@ def learner_rates(episodes: int) -> None:
                         records, seconds = timed(lambda a=agent: a.learn(episodes=episodes))
                         steps = int(records["steps"].sum())
                         rates.append(f"{steps / seconds:,.0f}")
-                except ValueError as exc:  # e.g. online LSPI's max_features
-                    rates = [f"refused: {str(exc).split(':')[-1].strip()}", ""]
+                except ValueError:  # online LSPI's max_features
+                    rates = ["refused:", "too large"]
                 print(f"{gym_id:<15}{learner:<26}{basis:<19}{steps:>8}{rates[0]:>12}{rates[1]:>11}")
 
 

@@ -62,7 +62,7 @@ def _curve_panels(
     grouped = _by_task(results)
     cols = 2 if len(grouped) == 4 else min(len(grouped), 3)
     rows = -(-len(grouped) // cols)
-    fig = Figure(figsize=(5.2 * cols, 3.9 * rows), layout="constrained")
+    fig = Figure(figsize=(5.6 * cols, 4.6 * rows), layout="constrained")
     axes = fig.subplots(rows, cols, squeeze=False).ravel()
     for ax in axes[len(grouped) :]:
         ax.set_visible(False)
@@ -86,7 +86,7 @@ def _curve_panels(
         if log:
             ax.set_yscale("log")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), frameon=False)
     fig.suptitle(title)
     return fig
 
@@ -195,6 +195,8 @@ def sensitivity(
             )
         if categories:
             ax.set_xticks(range(len(categories)), [str(c) for c in categories])
+        elif min(values) > 0 and max(values) >= 20 * min(values):
+            ax.set_xscale("log")  # a log grid, as step sizes are swept
         ax.set_xlabel(setting)
         ax.set_ylabel(ylabel)
         if log:

@@ -3,6 +3,7 @@ cleanly and at once, with one worker or two, for runs and sweeps."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -49,14 +50,38 @@ def wait_for(condition, seconds: float) -> bool:
     return condition()
 
 
-def start(args, tmp_path):
-    return subprocess.Popen(
-        [*OKBC, *args], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
-    )
+def default_sigint():
+    # A shell that starts jobs in the background (as CI may) ignores SIGINT in them, and a
+    # Python started so keeps ignoring it: give the child the terminal's default, as a user has.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+@pytest.fixture
+def start(tmp_path):
+    """Start okbc in a subprocess; whatever happens in the test, it does not outlive it."""
+    started = []
+
+    def run(args):
+        process = subprocess.Popen(
+            [*OKBC, *args], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+            text=True, preexec_fn=default_sigint,
+        )  # fmt: skip
+        started.append(process)
+        return process
+
+    yield run
+    for process in started:
+        helpers = children(process.pid)
+        if process.poll() is None:
+            process.kill()
+        process.communicate()
+        for pid in helpers:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)
 
 
 @pytest.mark.parametrize("command", ["run", "sweep"])
-def test_kill_9_of_the_owner_leaves_no_worker_and_no_write(tmp_path, command):
+def test_kill_9_of_the_owner_leaves_no_worker_and_no_write(tmp_path, start, command):
     out = tmp_path / "out"
     if command == "run":
         args = [*LONG_RUN, "--runs", "4", "--workers", "2", "--out", str(out)]
@@ -67,7 +92,7 @@ def test_kill_9_of_the_owner_leaves_no_worker_and_no_write(tmp_path, command):
             "[base.settings]\nmax_steps = 3000\n[grid]\nsigma0 = [0.02, 0.03]\n"
         )
         args = ["sweep", str(sweep), "--workers", "2", "--out", str(out)]
-    owner = start(args, tmp_path)
+    owner = start(args)
     assert wait_for(lambda: len(children(owner.pid)) >= 2, 60), owner.stderr.read()
     workers = children(owner.pid)
     os.kill(owner.pid, signal.SIGKILL)
@@ -79,9 +104,9 @@ def test_kill_9_of_the_owner_leaves_no_worker_and_no_write(tmp_path, command):
 
 
 @pytest.mark.parametrize("workers", ["1", "2"])
-def test_ctrl_c_stops_at_once_with_a_clear_message(tmp_path, workers):
+def test_ctrl_c_stops_at_once_with_a_clear_message(tmp_path, start, workers):
     out = tmp_path / "out"
-    owner = start([*LONG_RUN, "--runs", "8", "--workers", workers, "--out", str(out)], tmp_path)
+    owner = start([*LONG_RUN, "--runs", "8", "--workers", workers, "--out", str(out)])
     assert wait_for(lambda: (out / "config.json").exists(), 60)
     time.sleep(3.0)  # into the runs: compiled code, for one worker
     helpers = children(owner.pid)

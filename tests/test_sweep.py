@@ -171,12 +171,39 @@ def test_sweep_from_toml_equals_the_same_sweep_in_python(tmp_path):
             "the sweep lists the same setting twice",
         ),
         (dict(base={**BASE, "runs": 3}, grid={"eta": [0.1]}), "takes no 'runs'"),
+        (dict(base=BASE, grid={"k_min": [1, 1.0]}), "the same setting twice"),
+        (dict(base=BASE, grid={"eta": [0.1]}, points=[{}]), r"every \[\[points\]\] entry"),
+        (dict(base=BASE, grid={"eta": [0.1]}, seeds=0), "seeds must be an int >= 1"),
         (dict(grid={"eta": [0.1]}), r"needs a \[base\] experiment"),
     ],
 )
 def test_bad_sweeps_are_refused(sweep, message):
     with pytest.raises(ValueError, match=message):
         Sweep.from_dict(sweep)
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("seeds = 2\nbase = 5\n[grid]\neta = [0.1]\n", "base must be a"),
+        ('seeds = 2\ngrid = 5\n[base]\ntask = "acrobot"\n', "grid must be a"),
+        ('[base]\ntask = "acrobot"\n[points]\neta = 0.1\n', "points must be a list"),
+        ('[base]\ntask = "acrobot"\nsettings = 5\n[grid]\neta = [0.1]\n', "settings must be"),
+        ('[base]\ntask = "acrobot"\n[grid]\neta = [0.1]\n', "an experiment needs a basis"),
+        (
+            '[base]\ntask = "acrobot"\nbasis = "fourier"\n[grid]\nalpha = [1979-05-27]\n',
+            "not JSON serializable",
+        ),
+    ],
+)
+def test_malformed_sweep_files_are_refused_with_rc_2(tmp_path, capsys, text, message):
+    config = tmp_path / "bad.toml"
+    config.write_text(text)
+    with pytest.raises(SystemExit) as exit_info:
+        main(["sweep", str(config), "--out", str(tmp_path / "out")])
+    assert exit_info.value.code == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
 
 
 def test_cli_refuses_a_bad_sweep_file_before_any_work(tmp_path, capsys):

@@ -141,7 +141,12 @@ class Experiment:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> Experiment:
+        if not isinstance(data, dict):
+            raise TypeError(f"an experiment must be a table of fields, got {data!r}")
         check_keys("experiment field", data, {f.name for f in dataclasses.fields(cls)})
+        for name, registry in (("task", TASKS), ("basis", BASES)):
+            if name not in data:
+                raise ValueError(f"an experiment needs a {name}: one of {', '.join(registry)}")
         return cls(**data)
 
 

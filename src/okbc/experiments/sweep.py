@@ -93,6 +93,19 @@ class Sweep:
     seeds: int = 10
 
     def __post_init__(self) -> None:
+        for field, kind, what in (
+            ("base", dict, "a [base] table"),
+            ("grid", dict, "a [grid] table of setting = [values]"),
+            ("points", list, "a list of [[points]] tables"),
+        ):
+            if not isinstance(getattr(self, field), kind):
+                raise TypeError(f"a sweep's {field} must be {what}, got {getattr(self, field)!r}")
+        if not isinstance(self.base.get("settings", {}), dict):
+            raise TypeError(f"settings must be a table, got {self.base['settings']!r}")
+        if any(not isinstance(p, dict) or not p for p in self.points):
+            raise ValueError(f"every [[points]] entry needs settings, got {self.points!r}")
+        if isinstance(self.seeds, bool) or not isinstance(self.seeds, int) or self.seeds < 1:
+            raise ValueError(f"seeds must be an int >= 1, got {self.seeds!r}")
         for name, values in self.grid.items():
             if not isinstance(values, list) or not values:
                 raise ValueError(
@@ -102,15 +115,14 @@ class Sweep:
             raise ValueError("the sweep is empty: give a [grid] of settings and/or [[points]]")
         if "runs" in self.base:
             raise ValueError("a sweep's base experiment takes no 'runs': set 'seeds' instead")
-        units = self.units()  # every setting validated by building its experiment
-        ids = [u.id for u in units]
-        duplicates = sorted({i for i in ids if ids.count(i) > 1})
-        if duplicates:
-            unit = next(u for u in units if u.id == duplicates[0])
-            raise ValueError(
-                f"the sweep lists the same setting twice: {unit.experiment.settings}"
-                f" ({len(duplicates)} duplicate units); remove the repeats"
-            )
+        self.units()  # every setting validated by building its experiment
+        seen: list[dict] = []
+        for setting in self.settings():
+            if setting in seen:  # == on values: 1 and 1.0 are the same setting
+                raise ValueError(
+                    f"the sweep lists the same setting twice: {setting}; remove the repeats"
+                )
+            seen.append(setting)
 
     @property
     def swept(self) -> list[str]:

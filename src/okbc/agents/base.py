@@ -227,10 +227,7 @@ class LinearAgent:
             obs = self._reset()
             record = np.zeros(1, dtype=K.EPISODE_RECORD)
             run = self._compiled_episode if self._compiled is not None else self._generic_episode
-            try:
-                diverged = run(obs, settings, record)
-            except np.linalg.LinAlgError:  # a least-squares learner's system became singular
-                diverged = True
+            diverged = run(obs, settings, record)
             if not diverged and not np.isfinite(self.w[: self.basis.n_features]).all():
                 diverged = True
             if diverged:

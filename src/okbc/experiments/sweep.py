@@ -269,6 +269,7 @@ def unit_scores(sweep: Sweep, out: Path) -> list[dict[str, Any]]:
     rows = []
     swept = sweep.swept
     units = sweep.units()
+    failures: dict[int, float] = {}
     first = units[0].experiment
     defaults = setting_defaults(first.task, first.basis, first.learner)
     for unit in units:
@@ -276,7 +277,10 @@ def unit_scores(sweep: Sweep, out: Path) -> list[dict[str, Any]]:
         if records is None:
             raise RuntimeError(f"{out}: unit {unit.id} has no complete results; run it again")
         settings = unit.experiment.settings
-        steps = impute_failures(records["steps"], failure_steps(unit.experiment))
+        exp = unit.experiment  # one object per setting, shared by its seeds' units
+        if id(exp) not in failures:
+            failures[id(exp)] = failure_steps(exp)  # builds the task: once per setting
+        steps = impute_failures(records["steps"], failures[id(exp)])
         rows.append(
             {
                 "unit": unit.id,

@@ -11,7 +11,7 @@ from gymnasium import spaces
 
 import okbc  # noqa: F401
 from okbc.agents import SarsaLambda, sarsa_lambda
-from okbc.bases import TileCoding
+from okbc.bases import TileCoding, tile_coding
 
 
 def tiles3(iht: dict, numtilings: int, floats, ints=()):
@@ -113,6 +113,21 @@ def test_hashing_into_a_fixed_memory():
     assert len(used) > 400  # the hash spreads over the memory
     again = bound(TileCoding(8, 8, memory_size=512), 4, 3)
     np.testing.assert_array_equal(active(again, points[0]), active(basis, points[0]))
+
+
+@pytest.mark.parametrize("dims", [1, 2, 4])
+def test_a_large_memory_gives_distinct_tiles_distinct_features(dims):
+    """Hashed into 2^40 features, distinct (tiling, tile, action) must not collide (about
+    1e-5 expected collisions): the hash depends on all of them, not on sums of them."""
+    exact = bound(TileCoding(8, 8), dims, 3)
+    hashed = bound(TileCoding(8, 8, memory_size=1 << 40), dims, 3)
+    pairs = {}
+    for s in np.random.default_rng(2).random((2000, dims)):
+        for a in range(3):
+            for tiling in range(8):
+                key = tile_coding.active_tile(exact.state, s, tiling, a)
+                pairs.setdefault(key, tile_coding.active_tile(hashed.state, s, tiling, a))
+    assert len(set(pairs.values())) == len(pairs)
 
 
 def test_too_many_exact_features_ask_for_hashing():

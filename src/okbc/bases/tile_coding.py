@@ -67,7 +67,9 @@ def active_tile(state, s, tiling, a):
     c = state[0][0]
     sizes = state[1]
     index = 0
-    hashed = uint64(tiling) * uint64(0x9E3779B97F4A7C15) + uint64(a)
+    # Mixed before any coordinate is added: an unmixed tiling * G + a would let (a, c_0) and
+    # (a + 1, c_0 - 1) collide, so neighbouring tiles of different actions shared a feature.
+    hashed = _mix(uint64(tiling) * uint64(0x9E3779B97F4A7C15) + uint64(a))
     for k in range(s.shape[0]):
         x = min(max(s[k], 0.0), 1.0)  # beyond the bounds: at the bound
         q = np.int64(np.floor(x * c.n_tiles * c.n_tilings))

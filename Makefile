@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: test reproduce results lint bench clean
+.PHONY: test reproduce results benchmark lint bench clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -23,6 +23,10 @@ reproduce: $(VENV)/.installed-test
 # The full study (sensitivity, tuned settings) behind docs/results/REPORT.md: about 10 minutes on 2 cores.
 results: $(VENV)/.installed-test
 	$(BIN)/okbc reproduce --full --out results/full --report docs/results
+
+# The full benchmark behind docs/results/BENCHMARK.md: about 45 minutes on 2 cores.
+benchmark: $(VENV)/.installed-test
+	$(BIN)/okbc benchmark --full --out results/benchmark-full --report docs/results
 
 lint: $(VENV)/.installed-test
 	$(BIN)/ruff check src tests benchmarks

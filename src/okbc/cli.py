@@ -15,7 +15,13 @@ from okbc.agents import LEARNERS
 from okbc.bases import BASES
 from okbc.envs import ENV_IDS, RLGLUE_MAX_STEPS, TASKS, VARIANTS
 from okbc.experiments import Experiment, load_results, run_experiment
-from okbc.experiments.config import DEFAULT_LEARNER, parameters, parse_assignments
+from okbc.experiments.config import (
+    DEFAULT_LEARNER,
+    TIME_LIMIT,
+    TIME_LIMIT_HELP,
+    parameters,
+    parse_assignments,
+)
 from okbc.experiments.runner import agent_file
 from okbc.experiments.sweep import load_sweep, load_sweep_folder, run_sweep, sensitivity_table
 from okbc.validation import check_int
@@ -105,22 +111,31 @@ def build_parser() -> argparse.ArgumentParser:
     )
     plot.set_defaults(command=cmd_plot)
 
-    reproduce = commands.add_parser(
+    reproduce = _study(
+        commands,
         "reproduce",
-        help="the paper's Figure 1 and its claims",
-        description="Run the paper's experiment and write "
-        "REPORT.md and figures; --full adds the sensitivity study "
-        "and each method at its best setting.",
+        "the paper's Figure 1 and its claims",
+        "Run the paper's experiment and write REPORT.md and figures; --full adds the "
+        "sensitivity study and each method at its best setting.",
+        "REPORT.md",
     )
-    reproduce.add_argument("--full", action="store_true")
-    reproduce.add_argument(
-        "--out", type=Path, help="results folder (default: results/reproduce[-full])"
-    )
-    reproduce.add_argument(
-        "--report", type=Path, help="where REPORT.md and figures/ go (default: --out)"
-    )
-    reproduce.add_argument("--workers", type=int, help="processes (default: all cores)")
     reproduce.set_defaults(command=cmd_reproduce)
+
+    bench = _study(
+        commands,
+        "benchmark",
+        "every basis x learner, tuned alike, ranked",
+        "Tune every method with the same budget on tuning seeds, run the chosen settings on "
+        "report seeds, and write BENCHMARK.md, BENCHMARK.json and figures. The default is a "
+        "short check (about 5 minutes); --full is the study. Run again to resume.",
+        "BENCHMARK.md",
+    )
+    bench.add_argument(
+        "--scheduler",
+        metavar="tcp://HOST:PORT",
+        help="run the units on this Dask scheduler (pip install 'okbc[dask]')",
+    )
+    bench.set_defaults(command=cmd_benchmark)
 
     sweep = commands.add_parser(
         "sweep",
@@ -144,6 +159,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     info.set_defaults(command=cmd_info)
     return parser
+
+
+def _study(commands, name: str, help: str, description: str, report: str):
+    """A study's command: --full, --out, --report and --workers."""
+    study = commands.add_parser(name, help=help, description=description)
+    study.add_argument("--full", action="store_true")
+    study.add_argument("--out", type=Path, help=f"results folder (default: results/{name}[-full])")
+    study.add_argument(
+        "--report", type=Path, help=f"where {report} and figures/ go (default: --out)"
+    )
+    study.add_argument("--workers", type=int, help="local processes (default: all cores)")
+    return study
 
 
 def experiment_from_args(args: argparse.Namespace) -> Experiment:
@@ -235,6 +262,14 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_benchmark(args: argparse.Namespace) -> int:
+    from okbc.experiments.benchmark import benchmark
+
+    out = args.out or Path("results") / ("benchmark-full" if args.full else "benchmark")
+    benchmark(out, args.report, args.full, args.workers, args.scheduler)
+    return 0
+
+
 def parameter_docs(cls) -> dict[str, str]:
     """name -> first sentence of its description, from the numpydoc "Parameters" sections of
     the class and its bases."""
@@ -256,7 +291,7 @@ def parameter_docs(cls) -> dict[str, str]:
 
 
 def _describe_parameters(cls) -> list[str]:
-    docs = parameter_docs(cls)
+    docs = {TIME_LIMIT: TIME_LIMIT_HELP, **parameter_docs(cls)}
     lines = []
     for name, default in parameters(cls).items():
         meaning = docs.get(name, "")

@@ -205,3 +205,32 @@ def sensitivity(
         ax.legend(fontsize=7)
     fig.suptitle(title)
     return save(fig, base)
+
+
+def ranking(rows_by_task: dict[str, list[dict]], titles: dict[str, str], base: Path) -> list[Path]:
+    """One panel per task: each method's mean steps per episode over all episodes with its 95%
+    interval, best first; methods tied with the best in colour, the rest grey.
+    ``rows_by_task[task]``: ranked rows with title, auc_mean, auc_ci and tied_with_best."""
+    cols = min(len(rows_by_task), 2)
+    rows = -(-len(rows_by_task) // cols)
+    height = max(len(r) for r in rows_by_task.values()) * 0.32 + 1.2
+    fig = Figure(figsize=(7.5 * cols, height * rows), layout="constrained")
+    axes = fig.subplots(rows, cols, squeeze=False).ravel()
+    for ax in axes[len(rows_by_task) :]:
+        ax.set_visible(False)
+    for ax, (task, ranked) in zip(axes, rows_by_task.items(), strict=False):
+        y = np.arange(len(ranked))[::-1]
+        means = np.array([r["auc_mean"] for r in ranked])
+        ci = np.array([r["auc_ci"] for r in ranked], dtype=float)
+        ci = np.where(np.isfinite(ci), ci, means[:, None])  # one run: no interval
+        colours = ["#1f77b4" if r["tied_with_best"] else "#9a9a9a" for r in ranked]
+        ax.hlines(y, ci[:, 0], ci[:, 1], colors=colours, lw=2)
+        ax.scatter(means, y, c=colours, zorder=3, s=18)
+        ax.set_yticks(y, [r["title"] for r in ranked], fontsize=7)
+        ax.set_title(titles[task], fontsize=9)
+        ax.set_xlabel("mean steps per episode, all episodes (95% bootstrap interval)")
+        if means.min() > 0 and means.max() >= 5 * means.min():
+            ax.set_xscale("log")
+        ax.grid(alpha=0.3, axis="x")
+    fig.suptitle("Benchmark ranking: blue = tied with the best (Holm-adjusted), grey = worse")
+    return save(fig, base)

@@ -27,6 +27,11 @@ from okbc.validation import check_choice, check_int, check_keys
 _NOT_TASK_OR_BASIS_SETTINGS = frozenset({"self", "variant", "render_mode"})
 OWNERS = ("task", "basis", "learner")
 DEFAULT_LEARNER = "sarsa_lambda"
+# A task setting that is not a constructor argument: the TimeLimit of the registered id
+# (gymnasium.make's max_episode_steps). None keeps the id's own: 200 for okbc/MountainCar-v0,
+# 500 for CartPole-v1 and Acrobot-v1, none for the RL-Glue ids (their max_steps caps them).
+TIME_LIMIT = "time_limit"
+TIME_LIMIT_HELP = "TimeLimit of the registered id in steps; None keeps the id's own"
 
 
 def parameters(callable_) -> dict[str, Any]:
@@ -34,11 +39,12 @@ def parameters(callable_) -> dict[str, Any]:
     may set."""
     skip = NOT_SETTINGS | _NOT_TASK_OR_BASIS_SETTINGS
     signature = inspect.signature(callable_)
-    return {
+    found = {
         name: p.default
         for name, p in signature.parameters.items()
         if name not in skip and p.kind is p.POSITIONAL_OR_KEYWORD
     }
+    return {**found, TIME_LIMIT: None} if callable_ in TASKS.values() else found
 
 
 def _classes(task: str, basis: str, learner: str) -> dict[str, Any]:
@@ -121,7 +127,11 @@ class Experiment:
     def build(self, run: int) -> LinearAgent:
         """The agent of run ``run``, with its environment and basis, ready to learn."""
         parts = self.split_settings()
-        env = gym.make(ENV_IDS[self.task, self.variant], **parts["task"])
+        task = dict(parts["task"])
+        time_limit = task.pop(TIME_LIMIT, None)
+        if time_limit is not None:
+            task["max_episode_steps"] = check_int(TIME_LIMIT, time_limit, 1)
+        env = gym.make(ENV_IDS[self.task, self.variant], **task)
         basis = BASES[self.basis](**parts["basis"])
         return LEARNERS[self.learner](env, basis, seed=self.run_seed(run), **parts["learner"])
 
@@ -129,7 +139,8 @@ class Experiment:
         """Every setting the runs use, defaults included: task, basis and learner."""
         agent = self.build(0)
         raw = agent.env.unwrapped
-        task = {name: getattr(raw, name) for name in parameters(TASKS[self.task])}
+        names = set(parameters(TASKS[self.task])) - {TIME_LIMIT}
+        task = {name: getattr(raw, name) for name in sorted(names)}
         task.update(
             env_id=ENV_IDS[self.task, self.variant], time_limit=agent.env.spec.max_episode_steps
         )

@@ -37,7 +37,7 @@ from okbc._io import atomic_write_text
 from okbc.experiments.config import Experiment
 from okbc.experiments.results import Results, load_results
 from okbc.experiments.runner import agent_file, run_experiments, source_revision
-from okbc.experiments.statistics import TEST_NAME, compare, mean_interval
+from okbc.experiments.statistics import TEST_NAME, compare, conservative_bound, mean_interval
 
 REPORT_SEED = 0
 TUNING_SEED = 1000
@@ -181,19 +181,15 @@ def tuning_jobs(out: Path, tasks=TASKS, runs: int = TUNING_RUNS) -> dict[tuple, 
     return jobs
 
 
-def conservative_score(result: Results, task: Task) -> float:
-    """The bound of the tuning mean's bootstrap 95% interval on the bad side, signed so that
-    lower is better: a setting must be good on every tuning seed, not on average."""
-    _, (low, high) = mean_interval(result.per_run_mean())
-    return -low if task.higher_is_better else high
-
-
 def best_settings(task: Task, tuning: dict[tuple, Results]) -> dict[str, dict]:
     """Per method, the alpha of its tuning grid with the best conservative score."""
     best = {}
     for m in METHODS:
         candidates = {k: r for k, r in tuning.items() if k[:3] == (task.key, m.key, "alpha")}
-        key = min(candidates, key=lambda k: conservative_score(candidates[k], task))
+        key = min(
+            candidates,
+            key=lambda k: conservative_bound(candidates[k].per_run_mean(), task.higher_is_better),
+        )
         best[m.key] = {"alpha": key[3]}
     return best
 

@@ -78,6 +78,30 @@ def mean_interval(values: np.ndarray) -> tuple[float, tuple[float, float]]:
     return float(values.mean()), _interval((values,), lambda x, axis=-1: np.mean(x, axis=axis))
 
 
+def conservative_bound(values: np.ndarray, higher_is_better: bool) -> float:
+    """The bound of the mean's bootstrap 95% interval on the bad side, signed so that lower is
+    better: the tuning criterion. A setting must be good on every tuning seed, not on average;
+    the best mean alone favours settings on the edge of stability."""
+    mean, (low, high) = mean_interval(values)
+    if not np.isfinite(low):  # one run: no interval
+        low = high = mean
+    return -low if higher_is_better else high
+
+
+def holm(p_values: list[float]) -> list[float]:
+    """Holm's step-down adjustment of p-values for a family of tests (Holm 1979): it keeps the
+    chance of any false rejection in the family at the level, with no assumption on how the
+    tests depend on one another."""
+    order = np.argsort(p_values, kind="stable")
+    m = len(p_values)
+    adjusted = np.empty(m)
+    running = 0.0
+    for rank, i in enumerate(order):
+        running = max(running, min(1.0, (m - rank) * p_values[i]))
+        adjusted[i] = running
+    return adjusted.tolist()
+
+
 def curve_band(values: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per column of (runs, episodes) ``values``: the mean over runs and a bootstrap 95%
     percentile band (the figures' shading; BCa per episode would cost far more)."""

@@ -32,6 +32,7 @@ A sweep file (TOML)::
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import hashlib
@@ -191,20 +192,45 @@ def run_sweep(
 ) -> Path:
     """Run (or finish) ``sweep`` into ``out``; returns the path of summary.csv."""
     out = Path(out)
-    check_workers(workers)  # before anything is written
-    if scheduler is not None:
-        _import_distributed()  # before any work: a missing extra is a clear error
+    check_backend(workers, scheduler)  # before anything is written
     claim_folder(out, "sweep", sweep.to_dict(), "units")
-    units = sweep.units()
-    episodes = units[0].experiment.episodes
-    pending = [u for u in units if read_run(unit_csv(out, u), episodes) is None]
-    progress = Progress("sweep", len(units), len(units) * episodes, stream)
-    progress.update(episodes=(len(units) - len(pending)) * episodes, runs=len(units) - len(pending))
+    run_units(sweep.units(), out, workers, scheduler, stream)
+    return write_summary(sweep, out)
+
+
+def check_backend(workers: int | None, scheduler: str | None) -> None:
+    """Local ``workers`` (None: all cores) or a Dask ``scheduler``, checked before any work."""
+    check_workers(workers)
+    if scheduler is not None:
+        _import_distributed()  # a missing extra is a clear error
+
+
+def run_units(
+    units: list[Unit],
+    out: Path,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    stream=sys.stderr,
+    name: str = "sweep",
+    pool=None,
+) -> None:
+    """Run every unit that ``out/units`` lacks (locally, or on Dask when ``scheduler`` is
+    given); each finished unit is saved at once. ``pool``: a :func:`worker_pool` to run them
+    in (its workers keep the kernels they compiled for earlier units)."""
+    finished = [read_unit(out, u) is not None for u in units]
+    pending = [u for u, f in zip(units, finished, strict=True) if not f]
+    progress = Progress(name, len(units), sum(u.experiment.episodes for u in units), stream)
+    done = [u.experiment.episodes for u, f in zip(units, finished, strict=True) if f]
+    progress.update(episodes=sum(done), runs=len(done))
     if pending and scheduler is not None:
         _run_on_dask(pending, out, scheduler, progress)
     elif pending:
-        _run_locally(pending, out, workers, progress)
-    return write_summary(sweep, out)
+        _run_locally(pending, out, workers, progress, pool)
+
+
+def read_unit(out: Path, unit: Unit) -> dict[str, np.ndarray] | None:
+    """A finished unit's records, or None."""
+    return read_run(unit_csv(out, unit), unit.experiment.episodes)
 
 
 def _finished(out: Path, unit: Unit, text: str, progress: Progress) -> None:
@@ -214,13 +240,13 @@ def _finished(out: Path, unit: Unit, text: str, progress: Progress) -> None:
     progress.update(episodes=unit.experiment.episodes, steps=steps, runs=1)
 
 
-def _run_locally(pending: list[Unit], out: Path, workers: int | None, progress) -> None:
+def _run_locally(pending: list[Unit], out: Path, workers: int | None, progress, pool) -> None:
     workers = min(workers or os.cpu_count() or 1, len(pending))
-    if workers == 1:
+    if pool is None and workers == 1:
         for unit in pending:
             _finished(out, unit, learn_unit(unit.experiment.to_dict(), unit.run), progress)
         return
-    with worker_pool(workers) as pool:
+    with contextlib.nullcontext(pool) if pool is not None else worker_pool(workers) as pool:
         futures = {pool.submit(learn_unit, u.experiment.to_dict(), u.run): u for u in pending}
         while futures:
             done, _ = wait(futures, return_when=FIRST_COMPLETED)
@@ -273,7 +299,7 @@ def unit_scores(sweep: Sweep, out: Path) -> list[dict[str, Any]]:
     first = units[0].experiment
     defaults = setting_defaults(first.task, first.basis, first.learner)
     for unit in units:
-        records = read_run(unit_csv(out, unit), unit.experiment.episodes)
+        records = read_unit(out, unit)
         if records is None:
             raise RuntimeError(f"{out}: unit {unit.id} has no complete results; run it again")
         settings = unit.experiment.settings

@@ -1,0 +1,171 @@
+"""``okbc benchmark``: the same budget for every method, disjoint seeds, the conservative choice,
+rows that rerun with ``okbc run``, resuming, and the statistics it ranks with."""
+
+from __future__ import annotations
+
+import csv
+import json
+import shlex
+
+import numpy as np
+import pytest
+
+from okbc import cli
+from okbc.agents import SarsaLambda
+from okbc.bases import Fourier
+from okbc.experiments import benchmark as bench
+from okbc.experiments.benchmark import Method, Protocol, Suite, Task
+from okbc.experiments.config import Experiment
+from okbc.experiments.statistics import conservative_bound, holm
+
+TINY = Protocol("test", tuning_runs=2, report_runs=3, max_episodes=None)
+TASKS = (
+    Task("mc", "mountain_car", "rlglue", 4, {"max_steps": 2000}, "tiny Mountain Car"),
+    Task("cp", "cartpole", "rlglue", 4, {"max_steps": 300}, "tiny Cart-Pole"),
+)
+METHODS = (
+    Method("kc_sarsa", "kernel_clustering", "sarsa_lambda", "clustering", {}, {"alpha": [0.05]}),
+    Method("fourier", "fourier", "sarsa_lambda", "Fourier", {"order": 1}, {"alpha": [0.005]}),
+    Method(
+        "rbf_lspi", "rbf", "online_lspi", "RBF LSPI", {"n_centers": 3}, {"regularization": [1.0]}
+    ),
+)
+CHECK = Method("check", "tile_coding", "sarsa_lambda", "tiles", {"alpha": 0.5}, {}, ("mc",))
+
+
+def test_holm_adjusts_by_rank_and_keeps_the_order():
+    assert holm([0.01, 0.04, 0.03, 0.2]) == pytest.approx([0.04, 0.09, 0.09, 0.2])
+    assert holm([0.5, 0.9]) == pytest.approx([1.0, 1.0])  # capped at 1
+    assert holm([]) == []
+
+
+def test_the_criterion_prefers_a_setting_good_on_every_seed():
+    steady = np.array([120.0, 122.0, 119.0, 121.0, 123.0])
+    edge = np.array([95.0, 96.0, 94.0, 97.0, 200.0])  # better mean, one seed fails
+    assert edge.mean() < steady.mean()
+    assert conservative_bound(steady, False) < conservative_bound(edge, False)
+    # Where longer is better the bad side is the lower bound, negated.
+    assert conservative_bound(steady, True) < conservative_bound(steady - 50, True)
+
+
+def test_every_method_has_the_same_budget_and_every_setting_builds():
+    suite = Suite(bench.FULL)
+    assert {len(m.settings_grid()) for m in suite.methods} == {suite.budget}
+    for task, method in suite.pairs():
+        for setting in method.settings_grid():
+            bench.experiment(task, method, setting, 1, bench.TUNING_SEED, bench.FULL)
+    unequal = Method("x", "fourier", "sarsa_lambda", "x", {}, {"alpha": [0.1, 0.2]})
+    with pytest.raises(ValueError, match="same tuning budget"):
+        Suite(TINY, TASKS, (*METHODS, unequal))
+
+
+def test_tuning_seeds_are_disjoint_from_report_seeds():
+    task, method = Suite(bench.FULL).pairs()[0]
+    setting = method.settings_grid()[0]
+    tuning = bench.experiment(task, method, setting, 5, bench.TUNING_SEED, bench.FULL)
+    report = bench.experiment(task, method, setting, 20, bench.REPORT_SEED, bench.FULL)
+    assert not {tuning.run_seed(r) for r in range(5)} & {report.run_seed(r) for r in range(20)}
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench")
+    suite = Suite(TINY, TASKS, METHODS, CHECK)
+    bench.benchmark(out / "runs", out / "report", workers=1, stream=None, suite=suite)
+    return suite, out
+
+
+def report(out):
+    return json.loads((out / "report" / "BENCHMARK.json").read_text())
+
+
+def test_rows_are_ranked_in_the_tasks_direction_with_every_field(tiny):
+    suite, out = tiny
+    data = report(out)
+    fields = {
+        "task", "method", "basis", "learner", "settings", "tuning", "n_runs", "n_diverged",
+        "auc_mean", "auc_ci", "final_mean", "final_ci", "steps_per_second", "rank",
+        "tied_with_best", "command",
+    }  # fmt: skip
+    for task in suite.tasks:
+        rows = [r for r in data["rows"] if r["task"] == task.key]
+        assert [r["rank"] for r in rows] == list(range(1, len(METHODS) + 1))
+        assert all(fields <= set(r) for r in rows)
+        means = [r["auc_mean"] for r in rows]
+        assert means == sorted(means, reverse=task.higher_is_better)
+        assert rows[0]["tied_with_best"] and rows[0]["vs_best"] is None
+        assert all(r["n_runs"] == TINY.report_runs and r["steps_per_second"] > 0 for r in rows)
+        assert {"task", "basis", "learner"} == set(rows[0]["settings"])
+    for name in ("BENCHMARK.md", "figures/benchmark_ranking.png", "figures/benchmark_curves.png"):
+        assert (out / "report" / name).exists()
+    assert "short benchmark" in (out / "report" / "BENCHMARK.md").read_text()
+
+
+def test_the_chosen_setting_has_the_best_bound_of_the_tuning_scores(tiny):
+    _, out = tiny
+    for row in report(out)["rows"]:
+        scores = row["tuning"]["scores"]
+        assert len(scores) == 1
+        assert row["chosen"] == min(scores, key=lambda s: s["bound"])["setting"]
+        assert row["tuning"]["seed"] == bench.TUNING_SEED
+
+
+def test_a_rows_command_reruns_its_numbers_with_okbc_run(tiny, tmp_path):
+    _, out = tiny
+    row = next(r for r in report(out)["rows"] if r["method"] == "rbf_lspi" and r["task"] == "cp")
+    argv = [*shlex.split(row["command"])[1:], "--out", str(tmp_path / "again"), "--workers", "1"]
+    assert cli.main(argv) == 0
+    with open(tmp_path / "again" / "episodes.csv") as f:
+        rows = list(csv.DictReader(f))
+    per_run = [
+        np.mean([float(r["steps"]) for r in rows if r["run"] == str(run)])
+        for run in range(row["n_runs"])
+    ]
+    assert np.mean(per_run) == row["auc_mean"]
+
+
+def test_the_external_check_is_reported(tiny):
+    _, out = tiny
+    check = report(out)["sutton_barto_check"]
+    assert check["method"] == "tiles" and check["n_runs"] == TINY.report_runs
+    assert check["episodes"] == 4 and check["ci"][0] <= check["mean"] <= check["ci"][1]
+
+
+def test_running_again_resumes_and_a_different_suite_is_refused(tiny):
+    suite, out = tiny
+    units = sorted((out / "runs" / "units").iterdir())
+    stamps = [p.stat().st_mtime_ns for p in units]
+    before = report(out)["rows"]
+    bench.benchmark(out / "runs", out / "report", workers=1, stream=None, suite=suite)
+    assert sorted((out / "runs" / "units").iterdir()) == units
+    assert [p.stat().st_mtime_ns for p in units] == stamps  # nothing was run again
+    assert report(out)["rows"] == before
+    other = Suite(TINY, TASKS, METHODS[:2], CHECK)
+    with pytest.raises(ValueError, match="holds a different benchmark"):
+        bench.benchmark(out / "runs", workers=1, stream=None, suite=other)
+
+
+def test_bad_workers_are_refused_before_anything_is_written(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["benchmark", "--out", str(tmp_path / "b"), "--workers", "0"])
+    assert exc.value.code == 2 and "workers must be an int >= 1" in capsys.readouterr().err
+    assert not (tmp_path / "b").exists()
+
+
+def test_time_limit_replaces_the_registered_one_on_both_paths():
+    exp = Experiment(
+        task="mountain_car",
+        basis="fourier",
+        variant="gymnasium",
+        settings={"time_limit": 1000},
+        episodes=1,
+        runs=1,
+    )
+    assert exp.resolved_settings()["task"]["time_limit"] == 1000
+    compiled = exp.build(0)
+    generic = SarsaLambda(exp.build(0).env, Fourier(), seed=exp.run_seed(0), path="generic")
+    steps = compiled.learn(1)["steps"][0]
+    assert steps > 200  # Gymnasium's own limit would have stopped it at 200
+    assert generic.learn(1)["steps"][0] == steps
+    with pytest.raises(ValueError, match="time_limit must be an int >= 1, got 0"):
+        Experiment(task="mountain_car", basis="fourier", settings={"time_limit": 0})

@@ -6,6 +6,7 @@ Folder layout::
                                  included), okbc's version and source revision
     OUT/runs/run-0003.csv        per-episode records of run 3, written when the run ends
     OUT/runs/run-0003.agent.npz  the agent at the end of run 3 (okbc.agents.load reads it)
+    OUT/runs/run-0003.sha256     SHA-256 of run 3's two files and of config.json, written last
     OUT/episodes.csv             all runs' records, written when every run has ended
 
 A run whose TD error diverges (:class:`okbc.agents.DivergenceError`) is a result, not a crash:
@@ -13,13 +14,17 @@ its CSV keeps the episodes it completed, and the rest have ``nan`` records; stat
 it as diverged (see :mod:`okbc.experiments.results`).
 
 Every file is written to a temporary name and renamed. Running the same experiment into the
-same folder again skips the runs that have their CSV and completes the rest; each run depends
-only on its own seed, so the results equal those of an uninterrupted run.
+same folder again skips the runs whose files match their checksums and completes the rest (a
+run whose files were edited, truncated or deleted is run again, and the command says so); each
+run depends only on its own seed, so the results equal those of an uninterrupted run. Reading
+results back (:func:`collect`) verifies the same checksums, and a folder whose config.json was
+edited after its runs were written is refused.
 """
 
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import json
 import os
@@ -70,6 +75,51 @@ def run_csv(out: Path, run: int) -> Path:
 
 def agent_file(out: Path, run: int) -> Path:
     return out / "runs" / f"run-{run:04d}.agent.npz"
+
+
+def checksum_file(out: Path, run: int) -> Path:
+    return out / "runs" / f"run-{run:04d}.sha256"
+
+
+def _digest(path: Path) -> str | None:
+    try:
+        return hashlib.sha256(path.read_bytes()).hexdigest()
+    except OSError:
+        return None
+
+
+def _digests(out: Path, run: int) -> dict[str, str | None]:
+    return {
+        "csv": _digest(run_csv(out, run)),
+        "agent": _digest(agent_file(out, run)),
+        "config": _digest(out / "config.json"),
+    }
+
+
+def write_checksums(out: Path, run: int) -> None:
+    """Seal a finished run: its files' digests, written after them."""
+    atomic_write_text(checksum_file(out, run), json.dumps(_digests(out, run)) + "\n")
+
+
+def run_state(out: Path, run: int, episodes: int) -> str:
+    """ "done" (sealed and intact), "missing" (never finished) or "altered" (files changed
+    since they were sealed). Raises if config.json changed after the run was written."""
+    try:
+        sealed = json.loads(checksum_file(out, run).read_text())
+    except (OSError, json.JSONDecodeError):
+        sealed = None
+    if not isinstance(sealed, dict) or set(sealed) != {"csv", "agent", "config"}:
+        has_files = run_csv(out, run).exists() or agent_file(out, run).exists()
+        return "altered" if has_files else "missing"
+    now = _digests(out, run)
+    if sealed.get("config") != now["config"]:
+        raise ValueError(
+            f"{out / 'config.json'} was edited after run {run} was written, so it no longer "
+            "records what produced the runs; restore it or start a new folder"
+        )
+    if sealed != now or read_run(run_csv(out, run), episodes) is None:
+        return "altered"
+    return "done"
 
 
 def read_run(path: Path, episodes: int) -> dict[str, np.ndarray] | None:
@@ -145,31 +195,51 @@ def execute_run(experiment: dict, run: int, out: str, progress=None) -> int:
     out_dir = Path(out)
     agent.save(agent_file(out_dir, run))
     atomic_write_text(run_csv(out_dir, run), records_csv(run, records))
+    write_checksums(out_dir, run)
     return int(np.nansum(records["steps"]))
 
 
+FOLDER_FILES = {"experiment": "config.json", "sweep": "sweep.json", "benchmark": "benchmark.json"}
+
+
 def claim_folder(out: Path, kind: str, content: dict, data: str, extra: dict | None = None) -> None:
-    """Make ``out`` hold this ``kind`` ("experiment" or "sweep") of ``content``: write
-    ``out/<kind>.json`` (with ``extra`` beside it), or check that the one there holds the same
-    content, so that a re-run resumes it and a different one is refused. Creates ``out/<data>``
-    and clears temporaries that a crash left."""
-    path = out / ("config.json" if kind == "experiment" else f"{kind}.json")
+    """Make ``out`` hold this ``kind`` (a key of :data:`FOLDER_FILES`) of ``content``: write
+    its file (with ``extra`` beside the content), or check that the one there holds the same
+    content and extra, so that a re-run resumes it and anything else is refused, as is a folder
+    that holds another kind. Creates ``out/<data>`` and clears temporaries that a crash left."""
+    path = out / FOLDER_FILES[kind]
+    for other, name in FOLDER_FILES.items():
+        if other != kind and (out / name).exists():
+            raise ValueError(
+                f"{out} holds {name} ({other} results), so it cannot hold {kind} results; "
+                "choose another output folder"
+            )
     content = json.loads(json.dumps(content))  # as it reads back
+    extra = json.loads(json.dumps(extra or {}))
     if path.exists():
         try:
-            stored = json.loads(path.read_text())[kind]
-        except (json.JSONDecodeError, KeyError) as exc:
-            raise ValueError(f"{path} is not an okbc {kind} file ({exc})") from exc
+            record = json.loads(path.read_text())
+            stored = record[kind]
+        except (json.JSONDecodeError, KeyError, TypeError, UnicodeDecodeError) as exc:
+            raise ValueError(f"{path} is not an okbc {kind} file ({exc!r})") from exc
+        if not isinstance(stored, dict):
+            raise ValueError(f"{path} is not an okbc {kind} file: {kind} is {stored!r}")
         if stored != content:
             changed = sorted(k for k in content if stored.get(k) != content[k])
             raise ValueError(
                 f"{out} holds a different {kind} (differs in {', '.join(changed)}); "
                 "choose another output folder or delete this one"
             )
+        changed = sorted(k for k in extra if record.get(k) != extra[k])
+        if changed:
+            raise ValueError(
+                f"{path}'s {', '.join(changed)} differ from what this okbc resolves the same "
+                f"{kind} to (edited, or okbc's defaults changed); choose another output folder"
+            )
     else:
         record = {
             kind: content,
-            **(extra or {}),
+            **extra,
             "okbc_version": okbc.__version__,
             "source_revision": source_revision(),
         }
@@ -255,12 +325,18 @@ def run_experiments(
     for exp, out in jobs:
         resolved = {"resolved_settings": exp.resolved_settings()}
         claim_folder(Path(out), "experiment", exp.to_dict(), "runs", resolved)
-    pending = [
-        (exp, Path(out), run)
-        for exp, out in jobs
-        for run in range(exp.runs)
-        if read_run(run_csv(Path(out), run), exp.episodes) is None
-    ]
+    pending = []
+    for exp, out in jobs:
+        for run in range(exp.runs):
+            state = run_state(Path(out), run, exp.episodes)
+            if state == "altered":
+                print(
+                    f"{out}: run {run}'s files are unfinished or do not match their checksums "
+                    "(edited, truncated or deleted); running it again",
+                    file=stream,
+                )
+            if state != "done":
+                pending.append((exp, Path(out), run))
     total_runs = sum(exp.runs for exp, _ in jobs)
     progress = Progress(name, total_runs, sum(exp.runs * exp.episodes for exp, _ in jobs), stream)
     done = progress.total_episodes - sum(exp.episodes for exp, _, _ in pending)
@@ -322,9 +398,13 @@ def _drain(messages, progress) -> None:
 
 
 def collect(exp: Experiment, out: Path) -> dict[str, np.ndarray]:
-    """All runs' records as (runs, episodes) arrays; an error if a run is unfinished."""
-    runs = [read_run(run_csv(out, r), exp.episodes) for r in range(exp.runs)]
-    missing = [r for r, records in enumerate(runs) if records is None]
+    """All runs' records as (runs, episodes) arrays; an error if a run is unfinished or its
+    files do not match their checksums."""
+    missing = [r for r in range(exp.runs) if run_state(out, r, exp.episodes) != "done"]
     if missing:
-        raise RuntimeError(f"{out}: runs {missing} have no complete results; run it again")
+        raise RuntimeError(
+            f"{out}: runs {missing} have no complete results, or their files do not match "
+            "their checksums; run the same experiment again to redo them"
+        )
+    runs = [read_run(run_csv(out, r), exp.episodes) for r in range(exp.runs)]
     return {c: np.stack([records[c] for records in runs]) for c in COLUMNS}

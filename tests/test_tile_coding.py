@@ -120,7 +120,8 @@ def test_a_large_memory_gives_distinct_tiles_distinct_features(dims):
     """Hashed into 2^40 features, distinct (tiling, tile, action) must not collide (about
     1e-5 expected collisions): the hash depends on all of them, not on sums of them."""
     exact = bound(TileCoding(8, 8), dims, 3)
-    hashed = bound(TileCoding(8, 8, memory_size=1 << 40), dims, 3)
+    hashed = bound(TileCoding(8, 8, memory_size=64), dims, 3)
+    hashed.state[0]["memory_size"] = 1 << 40  # past okbc's limit: the hash itself, unallocated
     pairs = {}
     for s in np.random.default_rng(2).random((2000, dims)):
         for a in range(3):
@@ -131,7 +132,10 @@ def test_a_large_memory_gives_distinct_tiles_distinct_features(dims):
 
 
 def test_too_many_exact_features_ask_for_hashing():
-    with pytest.raises(ValueError, match=r"exact features in 6 dimensions.*memory_size"):
+    with pytest.raises(
+        ValueError,
+        match=r"exact indices in 6 dimensions would have .* more than okbc.s limit.*memory_size",
+    ):
         bound(TileCoding(8, 8), 6, 3)
 
 

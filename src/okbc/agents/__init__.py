@@ -4,7 +4,7 @@
 a learner is one module plus one entry here (the contract: :mod:`okbc.agents.base`).
 """
 
-from okbc.agents.base import DivergenceError, LinearAgent
+from okbc.agents.base import AgentFileError, DivergenceError, EnvOutputError, LinearAgent
 from okbc.agents.online_lspi import OnlineLSPI
 from okbc.agents.sarsa_lambda import SarsaLambda
 from okbc.agents.true_online_sarsa import TrueOnlineSarsaLambda
@@ -23,7 +23,9 @@ def load(path, env=None) -> LinearAgent:
 
 __all__ = [
     "LEARNERS",
+    "AgentFileError",
     "DivergenceError",
+    "EnvOutputError",
     "LinearAgent",
     "OnlineLSPI",
     "SarsaLambda",

@@ -258,7 +258,35 @@ class LinearAgent:
         else:
             obs, _ = self.env.reset(seed=self._env_seed)
             self._env_seeded = True
-        return np.asarray(obs, dtype=np.float64)
+        return self._checked(obs, "reset()")
+
+    def _checked(self, obs, where: str, reward=0.0) -> np.ndarray:
+        """What the env returned, as the kernels need it: a finite float vector of the
+        observation space's shape and a finite real reward; else an error naming the env, the
+        step and the value (numba would broadcast a scalar, or fail on a wrong shape)."""
+        try:
+            array = np.asarray(obs, dtype=np.float64)
+            reward_ok = isinstance(reward, int | float | np.number) and np.isfinite(reward)
+        except (TypeError, ValueError):
+            array, reward_ok = None, False
+        shape = (self.basis.n_dims,)
+        problem = (
+            f"an observation {obs!r} that is not a vector of numbers"
+            if array is None
+            else f"an observation of shape {array.shape} where the space says {shape}: {obs!r}"
+            if array.shape != shape
+            else f"a non-finite observation {obs!r}"
+            if not np.isfinite(array).all()
+            else f"a reward {reward!r} that is not a finite number"
+            if not reward_ok
+            else None
+        )
+        if problem is not None:
+            name = self.env.spec.id if self.env.spec is not None else type(self.env).__name__
+            raise EnvOutputError(
+                f"{name} returned {problem}, at {where} of episode {self.episodes_done}"
+            )
+        return array
 
     def _compiled_episode(self, obs: np.ndarray, settings: np.ndarray, record) -> bool:
         task, b = self._compiled, self.basis
@@ -300,7 +328,8 @@ class LinearAgent:
         delta = 0.0
         while True:
             obs, reward, terminated, truncated, _ = env.step(int(a))
-            s_next = scale_state(np.asarray(obs, dtype=np.float64), b.lo, b.span)
+            where = f"step {record[0]['steps'] + 1}"
+            s_next = scale_state(self._checked(obs, where, reward), b.lo, b.span)
             self._make_room(settings)
             phi_s, phi_next = self._phi
             a, b.n_features, delta = episode.transition(
@@ -508,6 +537,10 @@ def compiled_task_of(env: gym.Env):
     task = layer.compiled_task
     caps += [task.max_steps] if task.max_steps is not None else []
     return task._replace(max_steps=min(caps) if caps else None), None
+
+
+class EnvOutputError(ValueError):
+    """The env returned an observation or reward that the agent cannot learn from."""
 
 
 class AgentFileError(ValueError):

@@ -26,6 +26,19 @@ import numpy as np
 from gymnasium import spaces
 from numba import njit
 
+# The most features a basis may have: a learner keeps several float64 arrays of this length
+# (weights, traces, step sizes, features per action), so 4M features already take ~300 MB.
+MAX_FEATURES = 1 << 22
+
+
+def check_feature_count(basis: str, count: int, hint: str) -> None:
+    """Refuse, before allocating, a basis with more than :data:`MAX_FEATURES` features."""
+    if count > MAX_FEATURES:
+        raise ValueError(
+            f"{basis} would have {count:,} features, more than okbc's limit of "
+            f"{MAX_FEATURES:,}: {hint}"
+        )
+
 
 class BasisKernels(NamedTuple):
     """A basis's numba kernels; ``state`` is the basis's tuple of arrays, ``s`` a scaled state.

@@ -27,7 +27,13 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from okbc.bases.base import BasisKernels, FixedBasis, fixed_adapt, fixed_grow
+from okbc.bases.base import (
+    BasisKernels,
+    FixedBasis,
+    check_feature_count,
+    fixed_adapt,
+    fixed_grow,
+)
 from okbc.validation import check_choice, check_int
 
 STEP_SCALINGS = ("norm", "none")
@@ -97,6 +103,10 @@ class Fourier(FixedBasis):
         self.step_scaling = check_choice("step_scaling", step_scaling, STEP_SCALINGS)
 
     def _allocate(self) -> None:
+        count = (self.order + 1) ** self.n_dims * self.n_actions
+        check_feature_count(
+            f"Fourier(order={self.order}) in {self.n_dims} dimensions", count, "lower the order"
+        )
         self.coefficients = coefficient_matrix(self.order, self.n_dims)
         self.state = (self.coefficients,)
         self.n_features = self.coefficients.shape[0] * self.n_actions

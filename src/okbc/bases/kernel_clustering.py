@@ -32,7 +32,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numba import njit
 
-from okbc.bases.base import Basis, BasisKernels, grow_rows
+from okbc.bases.base import MAX_FEATURES, Basis, BasisKernels, grow_rows
 from okbc.validation import check_choice, check_in_range, check_int
 
 COVARIANCE_RULES = ("paper", "average")
@@ -199,7 +199,9 @@ class KernelClustering(Basis):
         features recomputed after it. ``"td_first"``: the TD update with the features as they
         were, then cluster x_{t+1}.
     max_clusters : int >= 1 or None, default None
-        Cap on the number of clusters; at the cap, pairs adapt the winner instead.
+        Cap on the number of clusters; at the cap, pairs adapt the winner instead. ``None``
+        caps them at okbc's limit on any basis, 4,194,304 (a sigma0 far too small creates about
+        one cluster per step: cap them, or watch ``basis_size`` in the records).
     state_bounds : sequence of (low, high) pairs or None
         Bounds that scale states to [0, 1]; ``None`` takes the observation space's, which must
         then be finite.
@@ -247,9 +249,11 @@ class KernelClustering(Basis):
         self.new_weight_scale = check_in_range("new_weight_scale", new_weight_scale, 0.0, math.inf)
         self.update_order = check_choice("update_order", update_order, UPDATE_ORDERS)
         self.max_clusters = (
-            None if max_clusters is None else check_int("max_clusters", max_clusters, 1)
+            None
+            if max_clusters is None
+            else check_int("max_clusters", max_clusters, 1, MAX_FEATURES)
         )
-        self.initial_capacity = check_int("initial_capacity", initial_capacity, 1)
+        self.initial_capacity = check_int("initial_capacity", initial_capacity, 1, MAX_FEATURES)
 
     kernels = BasisKernels(features, refresh, adapt, grow)
 
@@ -309,7 +313,7 @@ class KernelClustering(Basis):
 
     @property
     def max_features(self) -> int:
-        return self.max_clusters or np.iinfo(np.int64).max
+        return self.max_clusters or MAX_FEATURES
 
     # -- what the clusters are, in the observation's units -----------------------------------
 

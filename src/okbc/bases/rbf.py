@@ -19,7 +19,13 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from okbc.bases.base import BasisKernels, FixedBasis, fixed_adapt, fixed_grow
+from okbc.bases.base import (
+    BasisKernels,
+    FixedBasis,
+    check_feature_count,
+    fixed_adapt,
+    fixed_grow,
+)
 from okbc.validation import check_in_range, check_int
 
 
@@ -113,6 +119,12 @@ class RBF(FixedBasis):
         self.normalized = normalized
 
     def _allocate(self) -> None:
+        count = self.n_centers**self.n_dims * self.n_actions
+        check_feature_count(
+            f"RBF(n_centers={self.n_centers}) in {self.n_dims} dimensions",
+            count,
+            "use fewer centres",
+        )
         axis = np.linspace(0.0, 1.0, self.n_centers)
         self.centres = np.array(list(itertools.product(axis, repeat=self.n_dims)))
         width = self.width if self.width is not None else 1.0 / (self.n_centers - 1)

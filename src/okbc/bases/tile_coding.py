@@ -25,11 +25,16 @@ from typing import Any
 import numpy as np
 from numba import njit, uint64
 
-from okbc.bases.base import BasisKernels, FixedBasis, fixed_adapt, fixed_grow
+from okbc.bases.base import (
+    MAX_FEATURES,
+    BasisKernels,
+    FixedBasis,
+    check_feature_count,
+    fixed_adapt,
+    fixed_grow,
+)
 from okbc.validation import check_int
 
-# Exact indices beyond this many features need memory_size (w alone would take 32 MB).
-MAX_EXACT_FEATURES = 1 << 22
 _MIX1 = uint64(0xBF58476D1CE4E5B9)
 _MIX2 = uint64(0x94D049BB133111EB)
 _S30, _S27, _S31 = uint64(30), uint64(27), uint64(31)
@@ -135,7 +140,9 @@ class TileCoding(FixedBasis):
         super().__init__(state_bounds)
         self.n_tilings = check_int("n_tilings", n_tilings, 1)
         self.n_tiles = check_int("n_tiles", n_tiles, 1)
-        self.memory_size = None if memory_size is None else check_int("memory_size", memory_size, 1)
+        self.memory_size = (
+            None if memory_size is None else check_int("memory_size", memory_size, 1, MAX_FEATURES)
+        )
 
     def _allocate(self) -> None:
         sizes = grid_sizes(self.n_tilings, self.n_tiles, self.n_dims)
@@ -148,12 +155,12 @@ class TileCoding(FixedBasis):
         self.state = (constants, sizes)
         if self.memory_size is None:
             self.n_features = int(constants["per_action"][0]) * self.n_actions
-            if self.n_features > MAX_EXACT_FEATURES:
-                raise ValueError(
-                    f"TileCoding(n_tilings={self.n_tilings}, n_tiles={self.n_tiles}) has "
-                    f"{self.n_features:,} exact features in {self.n_dims} dimensions, more than "
-                    f"{MAX_EXACT_FEATURES:,}: pass memory_size=... to hash them into fewer"
-                )
+            check_feature_count(
+                f"TileCoding(n_tilings={self.n_tilings}, n_tiles={self.n_tiles}) with exact "
+                f"indices in {self.n_dims} dimensions",
+                self.n_features,
+                "pass memory_size=... to hash them into fewer",
+            )
         else:
             self.n_features = self.memory_size
 

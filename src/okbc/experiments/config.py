@@ -120,8 +120,9 @@ class Experiment:
         return parts
 
     def run_seed(self, run: int) -> int:
-        """Independent seed of run ``run``, spawned from the experiment's seed."""
-        child = np.random.SeedSequence(self.seed).spawn(self.runs)[run]
+        """Independent seed of run ``run``, spawned from the experiment's seed: child ``run``
+        of ``SeedSequence(seed).spawn(runs)``, built directly (O(1), not O(runs))."""
+        child = np.random.SeedSequence(self.seed, spawn_key=(run,))
         return int(child.generate_state(1)[0])
 
     def build(self, run: int) -> LinearAgent:

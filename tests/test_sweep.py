@@ -99,18 +99,22 @@ def test_dask_backend_equals_local_backend(tmp_path, cluster, local_reference):
 
 
 def test_killed_worker_loses_nothing(tmp_path, cluster, local_reference):
-    with distributed.Client(cluster.scheduler_address) as client:
-        pids = list(client.run(os.getpid).values())
     errors = []
     thread = threading.Thread(
         target=lambda: _run_catching(errors, small_sweep(), tmp_path, cluster.scheduler_address)
     )
-    thread.start()
-    while len(list((tmp_path / "units").glob("*.csv"))) < 1 and thread.is_alive():
-        time.sleep(0.05)
-    os.kill(pids[0], signal.SIGKILL)  # its unit in flight is rescheduled on another worker
+    with distributed.Client(cluster.scheduler_address) as client:
+        thread.start()
+        busy = {}
+        while not busy and thread.is_alive():  # a worker that is computing a unit right now
+            busy = {w: keys for w, keys in client.processing().items() if keys}
+            time.sleep(0.01)
+        address, keys = next(iter(busy.items()))
+        pid = client.run(os.getpid, workers=[address])[address]
+        os.kill(pid, signal.SIGKILL)  # mid-unit: the unit is rescheduled on the other worker
     thread.join(timeout=300)
     assert not errors, errors
+    assert all(key.startswith("okbc-") for key in keys)
     assert unit_results(tmp_path) == local_reference
 
 
@@ -236,3 +240,23 @@ def test_diverging_units_are_kept_as_results(tmp_path):
     assert float(diverged["mean_steps"]) == 300.0  # a failure at the step cap, not left out
     assert diverged["basis_size"] == "nan"
     assert 0 < float(learned["mean_steps"]) <= 300
+
+
+def test_a_lost_scheduler_is_a_clear_error_and_finished_units_are_kept(tmp_path):
+    cluster = distributed.LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=50
+    )
+    errors = []
+    thread = threading.Thread(
+        target=lambda: _run_catching(errors, small_sweep(), tmp_path, cluster.scheduler_address)
+    )
+    thread.start()
+    while len(list((tmp_path / "units").glob("*.csv"))) < 1 and thread.is_alive():
+        time.sleep(0.05)
+    cluster.close()  # the scheduler goes away mid-sweep
+    thread.join(timeout=120)
+    assert not thread.is_alive()
+    assert len(errors) == 1 and isinstance(errors[0], ConnectionError), errors
+    assert "lost the Dask scheduler" in str(errors[0])
+    assert "run the sweep again" in str(errors[0])
+    assert list((tmp_path / "units").glob("*.csv"))  # what finished is still there

@@ -32,6 +32,7 @@ A sweep file (TOML)::
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import csv
 import dataclasses
@@ -278,7 +279,12 @@ def _run_on_dask(pending: list[Unit], out: Path, scheduler: str, progress) -> No
         try:
             for future in distributed.as_completed(futures):
                 _finished(out, futures[future], future.result(), progress)
-        except (OSError, distributed.comm.CommClosedError) as exc:
+        except (
+            OSError,
+            distributed.comm.CommClosedError,
+            distributed.client.FutureCancelledError,  # what a future of a lost scheduler raises
+            asyncio.CancelledError,
+        ) as exc:
             raise ConnectionError(
                 f"lost the Dask scheduler at {scheduler} ({exc}); finished units are saved: run "
                 "the sweep again to complete the rest"

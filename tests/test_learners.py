@@ -4,13 +4,15 @@ callbacks can stop learning, and the CLI and ``okbc info`` know every learner.""
 
 from __future__ import annotations
 
+import json
+
 import gymnasium as gym
 import numpy as np
 import pytest
 
 import okbc  # noqa: F401
 from okbc import cli
-from okbc.agents import LEARNERS, DivergenceError, LinearAgent, load
+from okbc.agents import LEARNERS, AgentFileError, DivergenceError, LinearAgent, load
 from okbc.agents.base import RECORD_KEYS
 from okbc.bases import BASES
 from okbc.envs import CartPole
@@ -128,6 +130,37 @@ def test_save_load_predict_and_learn_on_as_if_never_saved(tmp_path, learner, bas
     loaded.learn(episodes=2)
     assert loaded.episodes_done == 4
     assert_same_agent(loaded, straight)
+
+
+@pytest.mark.parametrize("learner", sorted(LEARNERS))
+@pytest.mark.parametrize("env_id", ["okbc/MountainCar-v0", "MountainCar-v0"])  # both paths
+def test_loading_into_a_fresh_env_continues_its_random_starts(tmp_path, learner, env_id):
+    """Random starts come from the env's generator: the file keeps its state, so a load into
+    a new env (another process, another day) draws the starts the straight run drew."""
+    straight = make_agent(learner, "fourier", gym.make(env_id))
+    steps = straight.learn(episodes=4)["steps"]
+    saved = make_agent(learner, "fourier", gym.make(env_id))
+    saved.learn(episodes=2)
+    loaded = load(saved.save(tmp_path / "agent"), env=gym.make(env_id))
+    np.testing.assert_array_equal(loaded.learn(episodes=2)["steps"], steps[2:])
+    assert_same_agent(loaded, straight)
+
+
+def test_a_crafted_env_generator_state_is_refused(tmp_path):
+    agent = make_agent("sarsa_lambda", "fourier", gym.make("okbc/MountainCar-v0"))
+    agent.learn(episodes=1)
+    path = agent.save(tmp_path / "agent")
+    with np.load(path) as data:
+        arrays = {k: data[k] for k in data.files}
+    for bad, message in (
+        ({"bit_generator": "os.system"}, "one of numpy's bit generators"),
+        ({"bit_generator": "PCG64", "state": {"state": "x"}}, "not a valid PCG64 state"),
+    ):
+        meta = json.loads(str(arrays["meta"]))
+        meta["env_rng"] = bad
+        np.savez(tmp_path / "bad.npz", **{**arrays, "meta": np.array(json.dumps(meta))})
+        with pytest.raises(AgentFileError, match=message):
+            load(tmp_path / "bad.npz", env=gym.make("okbc/MountainCar-v0"))
 
 
 @pytest.mark.skipif(len(LEARNERS) < 2, reason="needs two learners")

@@ -426,6 +426,7 @@ class LinearAgent:
             "lo": b.lo.tolist(),
             "high": (b.lo + b.span).tolist(),
             "episodes_done": self.episodes_done,
+            "env_rng": self._env_rng_state(),
         }
         arrays = {f"basis.{k}": v for k, v in b.arrays().items()}
         arrays.update({f"learner.{k}": v for k, v in self.arrays.items()})
@@ -500,11 +501,41 @@ class LinearAgent:
         agent._env_seeded = env is not None and meta["episodes_done"] > 0
         if env is not None:
             agent._compiled = agent._resolve_path(env)
+            if meta.get("env_rng") is not None:
+                _restore_env_rng(env, meta["env_rng"], path)
+                agent._env_seeded = True
         return agent
+
+    def _env_rng_state(self) -> dict | None:
+        """The env's random generator, as plain data: starts drawn after a load continue the
+        saved stream, so save -> load -> learn equals learning straight through. None before
+        the first reset (the agent seeds the env then) or without an env."""
+        if self.env is None or not self._env_seeded:
+            return None
+        return self.env.unwrapped.np_random.bit_generator.state
 
     def __repr__(self) -> str:
         args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
         return f"{type(self).__name__}(basis={self.basis!r}, {args})"
+
+
+_BIT_GENERATORS = ("PCG64", "PCG64DXSM", "MT19937", "Philox", "SFC64")
+
+
+def _restore_env_rng(env: gym.Env, state: object, path: Path) -> None:
+    """Give ``env`` the random generator saved in ``state`` (refused unless numpy accepts it)."""
+    name = state.get("bit_generator") if isinstance(state, dict) else None
+    if name not in _BIT_GENERATORS:
+        raise AgentFileError(
+            f"{path}: meta env_rng must be the state of one of numpy's bit generators "
+            f"({', '.join(_BIT_GENERATORS)}), got {state!r:.80}"
+        )
+    bit_generator = getattr(np.random, name)()
+    try:
+        bit_generator.state = state
+    except (TypeError, ValueError, KeyError, OverflowError) as exc:
+        raise AgentFileError(f"{path}: meta env_rng is not a valid {name} state ({exc})") from exc
+    env.unwrapped.np_random = np.random.Generator(bit_generator)
 
 
 def check_spaces(env: gym.Env) -> tuple[spaces.Box, int]:

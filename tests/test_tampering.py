@@ -12,7 +12,7 @@ import pytest
 
 from okbc.experiments import Experiment, load_results, run_experiment
 from okbc.experiments.runner import agent_file, checksum_file, run_csv
-from okbc.experiments.sweep import Sweep, run_sweep
+from okbc.experiments.sweep import Sweep, read_unit, run_sweep, unit_csv, unit_json
 
 EXP = Experiment(
     task="mountain_car",
@@ -123,3 +123,27 @@ def test_an_experiment_folder_and_a_sweep_folder_do_not_cross(tmp_path):
     ):
         run_experiment(EXP, tmp_path / "sweep", workers=1)
     assert not (tmp_path / "sweep" / "config.json").exists()
+
+
+@pytest.mark.parametrize("damage", ["edit", "delete_seal", "old_seal"])
+def test_a_sweep_unit_whose_files_changed_is_redone_and_said(tmp_path, damage):
+    out = tmp_path / "sweep"
+    run_sweep(SWEEP, out, workers=1, stream=io.StringIO())
+    (unit,) = SWEEP.units()
+    before = unit_csv(out, unit).read_text()
+    if damage == "edit":
+        edit_first_steps(unit_csv(out, unit), "1")
+    elif damage == "delete_seal":
+        unit_json(out, unit).unlink()
+    else:  # a seal without the digest, as okbc wrote before sealing
+        unit_json(out, unit).write_text(json.dumps(unit.content))
+    assert read_unit(out, unit) is None
+    stream = io.StringIO()
+    run_sweep(SWEEP, out, workers=1, stream=stream)
+    assert "1 units have files that are unfinished or do not match" in stream.getvalue()
+
+    def timeless(text):  # every column but the last, "seconds"
+        return [line.rsplit(",", 1)[0] for line in text.splitlines()]
+
+    assert timeless(unit_csv(out, unit).read_text()) == timeless(before)
+    assert read_unit(out, unit) is not None

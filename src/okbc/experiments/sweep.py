@@ -11,7 +11,7 @@ Folder layout::
 
     OUT/sweep.json        the sweep, okbc's version and source revision
     OUT/units/<id>.csv    per-episode records of one unit
-    OUT/units/<id>.json   that unit's experiment and run
+    OUT/units/<id>.json   that unit's experiment and run, and the CSV's SHA-256 (written last)
     OUT/summary.csv       one row per unit: its swept settings, run, and scores (when all are done)
 
 A sweep file (TOML)::
@@ -179,9 +179,38 @@ def unit_csv(out: Path, unit: Unit) -> Path:
     return out / "units" / f"{unit.id}.csv"
 
 
+def unit_json(out: Path, unit: Unit) -> Path:
+    return out / "units" / f"{unit.id}.json"
+
+
+def _sha256(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
 def _save(out: Path, unit: Unit, text: str) -> None:
-    atomic_write_text(out / "units" / f"{unit.id}.json", json.dumps(unit.content, indent=2) + "\n")
+    """The records, then the seal: the unit's content and the records' digest."""
     atomic_write_text(unit_csv(out, unit), text)
+    seal = {**unit.content, "csv_sha256": _sha256(text.encode())}
+    atomic_write_text(unit_json(out, unit), json.dumps(seal, indent=2) + "\n")
+
+
+def unit_state(out: Path, unit: Unit) -> str:
+    """ "done" (sealed, intact, whole), "missing" (never finished) or "altered" (a file was
+    edited, truncated or deleted, or the run stopped between the two writes)."""
+    csv_path, json_path = unit_csv(out, unit), unit_json(out, unit)
+    if not csv_path.exists() and not json_path.exists():
+        return "missing"
+    try:
+        seal = json.loads(json_path.read_text())
+        data = csv_path.read_bytes()
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError):
+        return "altered"
+    intact = (
+        isinstance(seal, dict)
+        and seal == {**unit.content, "csv_sha256": _sha256(data)}
+        and read_run(csv_path, unit.experiment.episodes) is not None
+    )
+    return "done" if intact else "altered"
 
 
 def run_sweep(
@@ -218,8 +247,16 @@ def run_units(
     """Run every unit that ``out/units`` lacks (locally, or on Dask when ``scheduler`` is
     given); each finished unit is saved at once. ``pool``: a :func:`worker_pool` to run them
     in (its workers keep the kernels they compiled for earlier units)."""
-    finished = [read_unit(out, u) is not None for u in units]
+    states = [unit_state(out, u) for u in units]
+    finished = [state == "done" for state in states]
     pending = [u for u, f in zip(units, finished, strict=True) if not f]
+    altered = states.count("altered")
+    if altered:
+        print(
+            f"{out}: {altered} units have files that are unfinished or do not match their "
+            "checksums (edited, truncated or deleted); running them again",
+            file=stream,
+        )
     progress = Progress(name, len(units), sum(u.experiment.episodes for u in units), stream)
     done = [u.experiment.episodes for u, f in zip(units, finished, strict=True) if f]
     progress.update(episodes=sum(done), runs=len(done))
@@ -230,7 +267,9 @@ def run_units(
 
 
 def read_unit(out: Path, unit: Unit) -> dict[str, np.ndarray] | None:
-    """A finished unit's records, or None."""
+    """A finished unit's records (sealed and intact), or None."""
+    if unit_state(out, unit) != "done":
+        return None
     return read_run(unit_csv(out, unit), unit.experiment.episodes)
 
 

@@ -186,8 +186,10 @@ def test_a_saved_array_of_the_wrong_shape_is_refused(tmp_path):
             load(path)
 
 
-class NanRewardAt(gym.Wrapper):
-    """Gives a NaN reward at step ``step`` of the next episode: a forced divergence."""
+class HugeRewardFrom(gym.Wrapper):
+    """Gives rewards of -1e308 from step ``step`` of the next episode on: finite, so the env
+    check lets them through, and the TD error overflows within a few steps, a forced
+    divergence."""
 
     def __init__(self, env, step):
         super().__init__(env)
@@ -202,21 +204,22 @@ class NanRewardAt(gym.Wrapper):
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
         self.step_count += 1
-        if self.armed_at is not None and self.step_count == self.at:
-            reward = float("nan")
+        if self.armed_at is not None and self.step_count >= self.at:
+            reward = -1e308
         return obs, reward, terminated, truncated, info
 
 
 @pytest.mark.parametrize(("learner", "basis"), COMBOS)
 def test_a_divergence_restores_every_array_after_learning(learner, basis):
-    env = NanRewardAt(make_env("okbc/MountainCar-RLGlue-v0", 500), step=60)
+    env = HugeRewardFrom(make_env("okbc/MountainCar-RLGlue-v0", 500), step=60)
     agent = make_agent(learner, basis, env)
     agent.learn(episodes=3)
     before = {k: v.copy() for k, v in every_array(agent).items()}
     assert np.abs(before["w"]).max() > 0.01  # non-trivial weights
     episodes, capacity = agent.episodes_done, agent.w.shape[0]
     env.armed_at = episodes
-    with pytest.raises(DivergenceError, match=rf"non-finite at step 60 of episode {episodes}"):
+    late = r"(6\d|[7-9]\d|\d{3})"  # from step 60 on
+    with pytest.raises(DivergenceError, match=rf"non-finite at step {late} of episode {episodes}"):
         agent.learn(episodes=2)
     assert agent.episodes_done == episodes and agent.w.shape[0] == capacity
     after = every_array(agent)

@@ -3,10 +3,15 @@ seeding many runs costs O(1) per run."""
 
 from __future__ import annotations
 
+import warnings
+
+import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium import spaces
 
+import okbc  # noqa: F401
+from okbc.agents import SarsaLambda
 from okbc.bases import RBF, Fourier, KernelClustering, TileCoding
 from okbc.bases.base import MAX_FEATURES
 from okbc.experiments import Experiment
@@ -53,3 +58,22 @@ def test_run_seeds_are_the_spawned_children_and_cheap_for_many_runs():
     assert [exp.run_seed(r) for r in range(5)] == [int(c.generate_state(1)[0]) for c in children]
     many = Experiment(task="mountain_car", basis="fourier", runs=10**8, seed=9)
     assert many.run_seed(3) == exp.run_seed(3)  # spawning 10^8 children first took minutes
+
+
+def test_a_clustering_that_creates_a_cluster_per_step_is_warned_of_once():
+    env = gym.make("okbc/MountainCar-RLGlue-v0", max_steps=6000)
+    agent = SarsaLambda(env, KernelClustering(sigma0=0.0005), seed=0)
+    with pytest.warns(RuntimeWarning, match=r"created .* clusters in .* steps.*max_clusters") as w:
+        agent.learn(episodes=3)
+    assert len([x for x in w if issubclass(x.category, RuntimeWarning)]) == 1
+    capped = SarsaLambda(env, KernelClustering(sigma0=0.0005, max_clusters=20_000), seed=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a capped basis is the user's choice: no warning
+        capped.learn(episodes=1)
+
+
+def test_a_healthy_clustering_is_not_warned_of():
+    agent = SarsaLambda(gym.make("okbc/MountainCar-RLGlue-v0"), KernelClustering(), seed=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        agent.learn(episodes=5)

@@ -28,6 +28,7 @@ import inspect
 import json
 import os
 import time
+import warnings
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
@@ -116,6 +117,8 @@ class LinearAgent:
         self.seed = seed
         self.env = env
         self.episodes_done = 0
+        self._steps_learned = 0  # in this process, for the basis's growth warning
+        self._growth_warned = False
         self._env_seeded = False
         seeds = np.random.SeedSequence(seed).spawn(2)
         self._env_seed = int(seeds[0].generate_state(1)[0])
@@ -248,9 +251,17 @@ class LinearAgent:
             for key in RECORD_KEYS:
                 records[key].append(row[key])
             self.episodes_done += 1
+            self._warn_of_growth(row["steps"])
             if callback is not None and callback(row, self) is False:
                 break
         return {k: np.array(v) for k, v in records.items()}
+
+    def _warn_of_growth(self, steps: int) -> None:
+        self._steps_learned += steps
+        warning = self.basis.growth_warning(self._steps_learned)
+        if warning is not None and not self._growth_warned:
+            self._growth_warned = True
+            warnings.warn(warning, RuntimeWarning, stacklevel=3)
 
     def _reset(self) -> np.ndarray:
         if self._env_seeded:

@@ -114,6 +114,10 @@ class Basis:
         """The most features this basis will ever have (where doubling stops)."""
         raise NotImplementedError
 
+    def growth_warning(self, steps: int) -> str | None:
+        """Why this basis has grown suspiciously after ``steps`` learning steps, or None."""
+        return None
+
     def limit(self, max_features: int) -> None:
         """Never grow past ``max_features`` (a learner whose cost grows with the basis asks);
         a basis that already has more, or cannot be limited, refuses."""

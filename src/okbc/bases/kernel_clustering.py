@@ -35,6 +35,8 @@ from numba import njit
 from okbc.bases.base import MAX_FEATURES, Basis, BasisKernels, grow_rows
 from okbc.validation import check_choice, check_in_range, check_int
 
+# No warning below this many clusters; above it, more than one per two steps is a runaway.
+RUNAWAY_CLUSTERS = 10_000
 COVARIANCE_RULES = ("paper", "average")
 NEW_WEIGHTS = ("random", "zero", "q")
 UPDATE_ORDERS = ("cluster_first", "td_first")
@@ -287,6 +289,18 @@ class KernelClustering(Basis):
             )
         )
         self.n_features = 0
+
+    def growth_warning(self, steps: int) -> str | None:
+        if self.max_clusters is not None or self.n_features < RUNAWAY_CLUSTERS:
+            return None
+        if self.n_features * 2 <= steps:
+            return None
+        return (
+            f"KernelClustering created {self.n_features:,} clusters in {steps:,} steps, one "
+            f"every {steps / self.n_features:.1f} steps: sigma0={self.sigma0} is probably too "
+            "small for this task (each step costs time linear in the clusters); set "
+            "max_clusters to cap them"
+        )
 
     @property
     def named_state(self) -> ClusterState:

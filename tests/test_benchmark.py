@@ -140,7 +140,11 @@ def test_running_again_resumes_and_a_different_suite_is_refused(tiny):
     assert sorted((out / "runs" / "units").iterdir()) == units
     assert [p.stat().st_mtime_ns for p in units] == stamps  # nothing was run again
     assert report(out)["rows"] == before
-    other = Suite(TINY, TASKS, METHODS[:2], CHECK)
+    fewer = Suite(TINY, TASKS, METHODS[:2], CHECK)  # methods may change: units are reused
+    bench.benchmark(out / "runs", out / "fewer", workers=1, stream=None, suite=fewer)
+    assert [p.stat().st_mtime_ns for p in units] == stamps
+    assert sorted((out / "runs" / "units").iterdir()) == units
+    other = Suite(Protocol("other", 2, 4), TASKS, METHODS, CHECK)
     with pytest.raises(ValueError, match="holds a different benchmark"):
         bench.benchmark(out / "runs", workers=1, stream=None, suite=other)
 

@@ -302,12 +302,11 @@ class Suite:
         return next(m for m in (*self.methods, self.check) if m is not None and m.key == key)
 
     def definition(self) -> dict[str, Any]:
-        """What the benchmark folder holds: a different definition is refused, not mixed in."""
-        checks = () if self.check is None else (self.check,)
+        """What a benchmark folder is for: its protocol and seeds (another is refused). Tasks
+        and methods may be added or changed: every unit is keyed by its content, so a folder
+        reuses the units it has and runs only the new ones."""
         return {
             "protocol": dataclasses.asdict(self.protocol),
-            "tasks": [dataclasses.asdict(t) for t in self.tasks],
-            "methods": [dataclasses.asdict(m) for m in (*self.methods, *checks)],
             "seeds": {"report": REPORT_SEED, "tuning": TUNING_SEED},
         }
 

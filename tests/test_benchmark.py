@@ -33,6 +33,13 @@ METHODS = (
 CHECK = Method("check", "tile_coding", "sarsa_lambda", "tiles", {"alpha": 0.5}, {}, ("mc",))
 
 
+def test_settings_at_an_end_of_a_grid_axis_are_flagged():
+    grid = {"alpha": [0.1, 0.2, 0.4], "order": [2, 3]}
+    assert bench.grid_edges(grid, {"alpha": 0.4, "order": 2}) == ["alpha"]
+    assert bench.grid_edges(grid, {"alpha": 0.1, "order": 3}) == ["alpha"]
+    assert bench.grid_edges(grid, {"alpha": 0.2, "order": 3}) == []  # two values: no edge
+
+
 def test_holm_adjusts_by_rank_and_keeps_the_order():
     assert holm([0.01, 0.04, 0.03, 0.2]) == pytest.approx([0.04, 0.09, 0.09, 0.2])
     assert holm([0.5, 0.9]) == pytest.approx([1.0, 1.0])  # capped at 1

@@ -11,6 +11,7 @@ import numpy as np
 from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
 from matplotlib.patches import Ellipse
+from matplotlib.ticker import NullFormatter
 
 from okbc import agents
 from okbc.agents import LEARNERS
@@ -231,6 +232,7 @@ def ranking(rows_by_task: dict[str, list[dict]], titles: dict[str, str], base: P
         ax.set_xlabel("mean steps per episode, all episodes (95% bootstrap interval)")
         if means.min() > 0 and means.max() >= 5 * means.min():
             ax.set_xscale("log")
+            ax.xaxis.set_minor_formatter(NullFormatter())  # minor labels would overlap
         ax.grid(alpha=0.3, axis="x")
     fig.suptitle("Benchmark ranking: blue = tied with the best (Holm-adjusted), grey = worse")
     return save(fig, base)

@@ -462,6 +462,7 @@ def task_rows(task: Task, results: dict, chosen: dict, suite: Suite) -> list[dic
                 "basis": exp.basis,
                 "learner": exp.learner,
                 "chosen": chosen[t, key]["setting"],
+                "on_grid_edge": grid_edges(m.grid, chosen[t, key]["setting"]),
                 "settings": result.meta["resolved_settings"],
                 "experiment": exp.to_dict(),
                 "command": rerun_command(exp),
@@ -508,6 +509,16 @@ def task_rows(task: Task, results: dict, chosen: dict, suite: Suite) -> list[dic
     return rows
 
 
+def grid_edges(grid: dict, setting: dict) -> list[str]:
+    """The settings chosen at an end of a grid axis of three or more values: the best may lie
+    beyond it (an axis of two values has only ends)."""
+    return [
+        k
+        for k, values in grid.items()
+        if len(values) >= 3 and setting[k] in (values[0], values[-1])
+    ]
+
+
 def _interval(mean: float, ci: list) -> str:
     low, high = ci
     if not np.isfinite(low):
@@ -524,7 +535,8 @@ def _table(task: Task, rows: list[dict]) -> list[str]:
     lines = [
         f"### {task.title}\n",
         f"{rows[0]['experiment']['episodes']} episodes, {rows[0]['n_runs']} report runs; mean "
-        f"steps per episode ({better} is better). Tied: not shown worse than the best.\n",
+        f"steps per episode ({better} is better). Tied: not shown worse than the best. "
+        "(edge: a setting chosen at an end of its grid, beyond which the best may lie.)\n",
         "| rank | method | all episodes (AUC) | last 10 | diverged | vs best: difference "
         "[95% CI], Holm p | tied with best | steps/s | chosen |",
         "|---|---|---|---|---|---|---|---|---|",
@@ -541,7 +553,9 @@ def _table(task: Task, rows: list[dict]) -> list[str]:
             f"| {r['rank']} | {r['title']} | {_interval(r['auc_mean'], r['auc_ci'])} | "
             f"{_interval(r['final_mean'], r['final_ci'])} | {r['n_diverged']}/{r['n_runs']} | "
             f"{versus} | {'yes' if r['tied_with_best'] else 'no'} | "
-            f"{r['steps_per_second']:,.0f} | {_setting_text(r['chosen'])} |"
+            f"{r['steps_per_second']:,.0f} | {_setting_text(r['chosen'])}"
+            + "".join(f" (edge: {k})" for k in r["on_grid_edge"])
+            + " |"
         )
     return [*lines, ""]
 

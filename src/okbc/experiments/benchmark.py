@@ -8,7 +8,7 @@ Sutton & Barto's protocol (Gymnasium's dynamics and random start, no 200-step li
 alpha/||c|| form), tile coding and RBF, with SARSA(lambda), true online SARSA(lambda) and online
 LSPI where the pair is affordable (LSPI's O(n^2) per step: Mountain Car only, n <= 128).
 
-**Protocol, the same for every method**: six settings each (three of the learner's step size,
+**Protocol, the same for every method**: ten settings each (five of the learner's step size,
 or LSPI's regularisation, times two of the basis's main knob), ``tuning_runs`` runs each on
 tuning seeds that are never reported; the setting chosen by the bound of its tuning mean's 95%
 interval on the bad side (:func:`okbc.experiments.statistics.conservative_bound`); the chosen
@@ -160,14 +160,16 @@ class Method:
 
 
 SARSA, TRUE_ONLINE, LSPI = "sarsa_lambda", "true_online_sarsa_lambda", "online_lspi"
-REGULARIZATION = [0.1, 1.0, 10.0]
+REGULARIZATION = [0.01, 0.1, 1.0, 10.0, 100.0]
 LSPI_FEATURES = {"max_features": 128}  # O(n^2) per step: 128 features, about 10 µs
-GRIDS = {  # per basis: the learners' step sizes and the basis's main knob
-    "kernel_clustering": {"alpha": [0.02, 0.05, 0.1], "sigma0": [0.03, 0.06]},
-    "fourier_2009": {"alpha": [0.002, 0.005, 0.01], "order": [2, 3]},
-    "fourier": {"alpha": [0.005, 0.01, 0.02], "order": [2, 3]},
-    "tile_coding": {"alpha": [0.3, 0.6, 1.2], "n_tiles": [4, 8]},
-    "rbf": {"alpha": [0.02, 0.05, 0.1], "n_centers": [3, 5]},
+# Per basis: five step sizes a factor of about 2 apart (the learners' alpha, per-weight where a
+# basis scales it) around the basis's usual values, times two values of its main knob.
+GRIDS = {
+    "kernel_clustering": {"alpha": [0.01, 0.02, 0.05, 0.1, 0.2], "sigma0": [0.03, 0.06]},
+    "fourier_2009": {"alpha": [0.001, 0.002, 0.005, 0.01, 0.02], "order": [2, 3]},
+    "fourier": {"alpha": [0.0025, 0.005, 0.01, 0.02, 0.04], "order": [2, 3]},
+    "tile_coding": {"alpha": [0.075, 0.15, 0.3, 0.6, 1.2], "n_tiles": [4, 8]},
+    "rbf": {"alpha": [0.005, 0.01, 0.02, 0.05, 0.1], "n_centers": [3, 5]},
 }
 
 

@@ -11,7 +11,7 @@ import pytest
 from gymnasium import spaces
 
 import okbc  # noqa: F401
-from okbc.agents import SarsaLambda
+from okbc.agents import OnlineLSPI, SarsaLambda
 from okbc.bases import RBF, Fourier, KernelClustering, TileCoding
 from okbc.bases.base import MAX_FEATURES
 from okbc.experiments import Experiment
@@ -77,3 +77,9 @@ def test_a_healthy_clustering_is_not_warned_of():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         agent.learn(episodes=5)
+
+
+def test_online_lspi_refuses_an_inverse_that_cannot_fit():
+    env = gym.make("okbc/MountainCar-RLGlue-v0")
+    with pytest.raises(ValueError, match=r"max_features must be an int >= 1 and <= 16,384"):
+        OnlineLSPI(env, KernelClustering(), max_features=10**6)

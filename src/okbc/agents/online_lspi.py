@@ -38,6 +38,9 @@ from okbc.bases import Basis
 from okbc.bases.base import grow_rows
 from okbc.validation import check_in_range, check_int
 
+# The inverse takes 8 n^2 bytes: 2 GiB at 16,384 features.
+MAX_LSPI_FEATURES = 1 << 14
+
 
 @njit(cache=True)
 def begin(arrays, settings):
@@ -140,8 +143,9 @@ class OnlineLSPI(LinearAgent):
     regularization : float > 0, default 1.0
         delta of w = (A + delta I)^-1 b; keeps the system solvable before features are seen
         (0.001 left Fourier on Mountain Car stuck at about 1,800 steps per episode).
-    max_features : int >= 1, default 1024
-        The most features the basis may have (the inverse takes 8 max_features^2 bytes).
+    max_features : int in [1, 16384], default 1024
+        The most features the basis may have (the inverse takes 8 max_features^2 bytes: 2 GiB
+        at the limit, and each step then costs about half a second).
     """
 
     name = "online_lspi"
@@ -174,7 +178,7 @@ class OnlineLSPI(LinearAgent):
         self.regularization = check_in_range(
             "regularization", regularization, 0.0, np.inf, low_open=True, high_open=True
         )
-        self.max_features = check_int("max_features", max_features, 1)
+        self.max_features = check_int("max_features", max_features, 1, MAX_LSPI_FEATURES)
         super().__init__(env, basis, gamma=gamma, seed=seed, path=path)
 
     def feature_limit(self) -> int:

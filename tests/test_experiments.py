@@ -142,13 +142,13 @@ def test_killed_run_resumes_to_the_uninterrupted_result(tmp_path):
 
     interrupted = tmp_path / "interrupted"
     proc = subprocess.Popen([*OKBC, *args, "--out", str(interrupted)], stderr=subprocess.DEVNULL)
-    first = interrupted / "runs" / "run-0000.csv"
+    first = interrupted / "runs" / "run-0000.sha256"  # a run is finished once sealed
     deadline = time.monotonic() + 120
     while not first.exists() and time.monotonic() < deadline:
         time.sleep(0.02)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    finished = sorted(p.name for p in (interrupted / "runs").glob("run-*.csv"))
+    finished = sorted(p.name for p in (interrupted / "runs").glob("run-*.sha256"))
     assert finished and len(finished) < 4, finished  # killed mid-way, some runs lost
     assert not (interrupted / "episodes.csv").exists()
 

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from okbc.cli import main
-from okbc.experiments.sweep import Sweep, load_sweep, run_sweep
+from okbc.experiments.sweep import Sweep, load_sweep, read_unit, run_sweep, unit_csv
 
 distributed = pytest.importorskip("distributed")
 
@@ -142,11 +142,16 @@ def test_killed_client_resumes_without_redoing_finished_units(tmp_path, cluster,
     ]
     proc = subprocess.Popen(command, stderr=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
     deadline = time.monotonic() + 180
-    while len(list(out.glob("units/*.csv"))) < 2 and time.monotonic() < deadline:
+    units = load_sweep(config).units()
+
+    def sealed():  # finished units: the seal is written after the records
+        return [u for u in units if read_unit(out, u) is not None]
+
+    while len(sealed()) < 2 and time.monotonic() < deadline:
         time.sleep(0.02)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    before = {p.name: p.stat().st_mtime_ns for p in out.glob("units/*.csv")}
+    before = {unit_csv(out, u).name: unit_csv(out, u).stat().st_mtime_ns for u in sealed()}
     assert 2 <= len(before) < 8, before
 
     resumed = subprocess.run(command, capture_output=True, text=True)

@@ -115,6 +115,7 @@ def test_the_chosen_setting_has_the_best_bound_of_the_tuning_scores(tiny):
         assert len(scores) == 1
         assert row["chosen"] == min(scores, key=lambda s: s["bound"])["setting"]
         assert row["tuning"]["seed"] == bench.TUNING_SEED
+        assert row["tuning"]["task"] == row["task"]
 
 
 def test_a_rows_command_reruns_its_numbers_with_okbc_run(tiny, tmp_path):

@@ -469,6 +469,7 @@ def task_rows(task: Task, results: dict, chosen: dict, suite: Suite) -> list[dic
                 "experiment": exp.to_dict(),
                 "command": rerun_command(exp),
                 "tuning": {
+                    "task": task.tuned_on or task.key,  # whose tuning runs chose the setting
                     "seed": TUNING_SEED,
                     "runs": suite.protocol.tuning_runs,
                     "criterion": CRITERION,

@@ -8,6 +8,10 @@
 2. Every learner x basis in the registries, compiled and generic, on the same tasks.
 3. The cost of one learning step of every learner over ``KernelClustering`` held at 10, 100
    and 1,000 clusters (online LSPI's is quadratic in them).
+4. The paper's method against the hand-written C loop ``../shared/anchors/okbc_mc.c`` (built
+   with ``cc -O3 -march=native`` when a compiler is present), the same workload and settings:
+   ns per step per cluster and the ratio, at about 375 clusters (sigma0 = 0.05) and 9,000
+   (sigma0 = 0.01).
 
     python benchmarks/agents.py [--episodes N]
 """
@@ -15,7 +19,11 @@
 from __future__ import annotations
 
 import argparse
+import shutil
+import subprocess
+import tempfile
 import time
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -151,6 +159,53 @@ def cost_per_step() -> None:
             print(f"{learner:<26}{clusters:>9}{us:>10.2f}{us / clusters:>17.4f}")
 
 
+C_ANCHOR = Path(__file__).resolve().parents[2] / "shared" / "anchors" / "okbc_mc.c"
+
+
+def agent(sigma0: float) -> SarsaLambda:
+    """The C loop's method and settings in okbc."""
+    basis = KernelClustering(
+        sigma0=sigma0, prior_count=5.0, new_weight="zero", update_order="td_first"
+    )
+    env = gym.make("okbc/MountainCar-RLGlue-v0", max_steps=5000)
+    return SarsaLambda(env, basis, alpha=0.05, seed=SEED)
+
+
+def against_c(episodes: int = 100) -> None:
+    """The hand-written C loop of the paper's method against okbc's compiled path, the same
+    workload: RL-Library Mountain Car capped at 5,000 steps, the C's settings."""
+    print(f"\nAgainst the hand-written C loop ({C_ANCHOR.name}), {episodes} episodes:")
+    compiler = shutil.which("cc") or shutil.which("gcc")
+    if compiler is None or not C_ANCHOR.exists():
+        print("  skipped: " + ("no C compiler" if compiler is None else f"no {C_ANCHOR}"))
+        return
+    with tempfile.TemporaryDirectory() as tmp:
+        binary = Path(tmp) / "okbc_mc"
+        build = [compiler, "-O3", "-march=native", "-o", str(binary), str(C_ANCHOR), "-lm"]
+        subprocess.run(build, check=True)
+        print(f"{'sigma0':>7}{'clusters C/okbc':>17}{'C ns/step/cl':>14}{'okbc ns/step/cl':>17}"
+              f"{'okbc / C':>10}")  # fmt: skip
+        for sigma0 in (0.05, 0.01):
+            out = subprocess.run(
+                [str(binary), str(episodes), str(sigma0)],
+                capture_output=True,
+                text=True,
+                check=True,
+            ).stdout.split()
+            c = dict(zip(out[::2], out[1::2], strict=True))
+            c_ns = float(c["ns_per_step_per_cluster"])
+
+            agent(sigma0).learn(episodes=1)  # compile outside the timing
+            timed_agent = agent(sigma0)
+            records, seconds = timed(lambda a=timed_agent: a.learn(episodes=episodes))
+            clusters = timed_agent.basis.n_features
+            ns = 1e9 * seconds / records["steps"].sum() / clusters
+            print(f"{sigma0:>7}{c['clusters'] + '/' + str(clusters):>17}{c_ns:>14.2f}{ns:>17.2f}"
+                  f"{ns / c_ns:>10.2f}")  # fmt: skip
+    print("  (the runs differ in their random streams, and so in how many clusters they build: "
+          "per-cluster costs compare where the counts are close)")  # fmt: skip
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=5)
@@ -158,6 +213,7 @@ def main() -> None:
     compare_paths(args.episodes)
     learner_rates(args.episodes)
     cost_per_step()
+    against_c()
 
 
 if __name__ == "__main__":

@@ -49,9 +49,10 @@ from okbc.experiments.runner import COLUMNS, claim_folder, source_revision
 from okbc.experiments.statistics import (
     ALPHA,
     TEST_NAME,
+    bad_side_bound,
     compare,
-    conservative_bound,
     holm,
+    interval_text,
     mean_interval,
 )
 from okbc.experiments.sweep import Unit, check_backend, read_unit, run_units
@@ -339,8 +340,7 @@ def results_of(exp: Experiment, out: Path) -> Results:
     if any(r is None for r in runs):
         raise RuntimeError(f"{out}: some units of {exp.label} have no complete results")
     records = {c: np.stack([r[c] for r in runs]) for c in COLUMNS}
-    meta = {"resolved_settings": exp.resolved_settings()}
-    return Results(exp, records, out, meta)
+    return Results(exp, records, out, {})
 
 
 def benchmark(
@@ -417,7 +417,7 @@ def choose(task: Task, m: Method, tuning: dict, protocol: Protocol) -> dict[str,
                 "setting": setting,
                 "mean": mean,
                 "ci": list(ci),
-                "bound": conservative_bound(values, task.higher_is_better),
+                "bound": bad_side_bound(mean, ci, task.higher_is_better),
                 "n_diverged": result.diverged_runs,
             }
         )
@@ -465,7 +465,7 @@ def task_rows(task: Task, results: dict, chosen: dict, suite: Suite) -> list[dic
                 "learner": exp.learner,
                 "chosen": chosen[t, key]["setting"],
                 "on_grid_edge": grid_edges(m.grid, chosen[t, key]["setting"]),
-                "settings": result.meta["resolved_settings"],
+                "settings": exp.resolved_settings(),
                 "experiment": exp.to_dict(),
                 "command": rerun_command(exp),
                 "tuning": {
@@ -522,13 +522,6 @@ def grid_edges(grid: dict, setting: dict) -> list[str]:
     ]
 
 
-def _interval(mean: float, ci: list) -> str:
-    low, high = ci
-    if not np.isfinite(low):
-        return f"{mean:,.0f}"
-    return f"{mean:,.0f} [{low:,.0f}, {high:,.0f}]"
-
-
 def _setting_text(setting: dict) -> str:
     return ", ".join(f"{k} = {v}" for k, v in setting.items())
 
@@ -553,8 +546,8 @@ def _table(task: Task, rows: list[dict]) -> list[str]:
             f"{vs['p_holm']:.2g}"
         )
         lines.append(
-            f"| {r['rank']} | {r['title']} | {_interval(r['auc_mean'], r['auc_ci'])} | "
-            f"{_interval(r['final_mean'], r['final_ci'])} | {r['n_diverged']}/{r['n_runs']} | "
+            f"| {r['rank']} | {r['title']} | {interval_text(r['auc_mean'], r['auc_ci'])} | "
+            f"{interval_text(r['final_mean'], r['final_ci'])} | {r['n_diverged']}/{r['n_runs']} | "
             f"{versus} | {'yes' if r['tied_with_best'] else 'no'} | "
             f"{r['steps_per_second']:,.0f} | {_setting_text(r['chosen'])}"
             + "".join(f" (edge: {k})" for k in r["on_grid_edge"])
@@ -576,8 +569,8 @@ def clustering_standing(suite: Suite, rows_by_task: dict[str, list[dict]]) -> li
         tied = "tied with the best" if paper["tied_with_best"] else "worse than the best"
         line = (
             f"- {task.title}: the paper's method ranks {paper['rank']} of {len(rows)} "
-            f"({_interval(paper['auc_mean'], paper['auc_ci'])} against "
-            f"{rows[0]['title']}'s {_interval(rows[0]['auc_mean'], rows[0]['auc_ci'])}; {tied})"
+            f"({interval_text(paper['auc_mean'], paper['auc_ci'])} against "
+            f"{rows[0]['title']}'s {interval_text(rows[0]['auc_mean'], rows[0]['auc_ci'])}; {tied})"
         )
         if best_kc is not paper:
             line += (
@@ -597,7 +590,7 @@ def sutton_barto_record(suite: Suite, results: dict) -> dict | None:
     mean, ci = mean_interval(result.per_run_mean(first=first))
     return {
         "method": suite.check.title,
-        "settings": result.meta["resolved_settings"],
+        "settings": result.experiment.resolved_settings(),
         "episodes": first,
         "n_runs": int(result.steps.shape[0]),
         "n_diverged": result.diverged_runs,
@@ -621,7 +614,7 @@ def _sutton_barto_section(record: dict | None) -> list[str]:
     return [
         "## External check: Sutton & Barto's Fig. 12.10\n",
         f"{record['method']}, on Sutton & Barto's protocol: mean steps per episode over the "
-        f"first {record['episodes']} episodes {_interval(record['mean'], record['ci'])} over "
+        f"first {record['episodes']} episodes {interval_text(record['mean'], record['ci'])} over "
         f"{record['n_runs']} runs (diverged {record['n_diverged']}/{record['n_runs']}); "
         f"Sutton & Barto report about {record['published']:.0f} (read from their figure, 100 "
         f"runs): {where}.\n",

@@ -37,7 +37,13 @@ from okbc._io import atomic_write_text
 from okbc.experiments.config import Experiment
 from okbc.experiments.results import Results, load_results
 from okbc.experiments.runner import agent_file, run_experiments, source_revision
-from okbc.experiments.statistics import TEST_NAME, compare, conservative_bound, mean_interval
+from okbc.experiments.statistics import (
+    TEST_NAME,
+    compare,
+    conservative_bound,
+    interval_text,
+    mean_interval,
+)
 
 REPORT_SEED = 0
 TUNING_SEED = 1000
@@ -234,13 +240,6 @@ def _run(jobs: dict, workers, stream, name) -> list[Results]:
 # ---- the report -------------------------------------------------------------------------------
 
 
-def _interval_text(mean: float, interval: tuple[float, float]) -> str:
-    low, high = interval
-    if not np.isfinite(low):
-        return f"{mean:,.0f}"
-    return f"{mean:,.0f} [{low:,.0f}, {high:,.0f}]"
-
-
 def row_record(task: Task, key: str, result: Results) -> dict:
     """One table row, as REPORT.json holds it."""
     mean_all, ci_all = mean_interval(result.per_run_mean())
@@ -271,8 +270,8 @@ def _final_basis_size(result: Results) -> float | None:
 def _row(record: dict) -> str:
     size = "—" if record["basis_size"] is None else f"{record['basis_size']:,.0f}"
     return (
-        f"| {record['label']} | {_interval_text(record['mean_all'], record['ci_all'])} "
-        f"| {_interval_text(record['mean_last10'], record['ci_last10'])} "
+        f"| {record['label']} | {interval_text(record['mean_all'], record['ci_all'])} "
+        f"| {interval_text(record['mean_last10'], record['ci_last10'])} "
         f"| diverged {record['n_diverged']}/{record['n_runs']} "
         f"| {size} | {record['learning_seconds']:,.0f} |"
     )
@@ -424,7 +423,7 @@ def _tuning_section(tuning: dict, chosen: dict, report_dir: Path) -> list[str]:
         mean, interval = mean_interval(result.per_run_mean())
         pick = "✓" if setting == "alpha" and chosen[task_key][key]["alpha"] == value else ""
         lines.append(
-            f"| {task_key} | {key} | {setting} | {value} | {_interval_text(mean, interval)} "
+            f"| {task_key} | {key} | {setting} | {value} | {interval_text(mean, interval)} "
             f"| {result.diverged_runs}/{result.steps.shape[0]} | {pick} |"
         )
     return [*lines, ""]

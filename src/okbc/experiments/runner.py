@@ -88,48 +88,58 @@ def _digest(path: Path) -> str | None:
         return None
 
 
-def _digests(out: Path, run: int) -> dict[str, str | None]:
+def _digests(out: Path, run: int, records: bytes) -> dict[str, str | None]:
+    """What seals run ``run``: the digests of its CSV (``records``, its bytes), its agent and
+    config.json."""
     return {
-        "csv": _digest(run_csv(out, run)),
+        "csv": hashlib.sha256(records).hexdigest(),
         "agent": _digest(agent_file(out, run)),
         "config": _digest(out / "config.json"),
     }
 
 
-def write_checksums(out: Path, run: int) -> None:
-    """Seal a finished run: its files' digests, written after them."""
-    atomic_write_text(checksum_file(out, run), json.dumps(_digests(out, run)) + "\n")
+def write_checksums(out: Path, run: int, records: bytes) -> None:
+    """Seal a finished run, after its files are written; ``records``: its CSV's bytes."""
+    atomic_write_text(checksum_file(out, run), json.dumps(_digests(out, run, records)) + "\n")
 
 
-def run_state(out: Path, run: int, episodes: int) -> str:
-    """ "done" (sealed and intact), "missing" (never finished) or "altered" (files changed
-    since they were sealed). Raises if config.json changed after the run was written."""
+def sealed_run(out: Path, run: int, episodes: int) -> dict[str, np.ndarray] | None:
+    """Run ``run``'s records if it is sealed and its files match the seal, else None (never
+    finished, or edited, truncated or deleted since). Raises if config.json changed after the
+    run was sealed: the folder no longer records what produced it."""
     try:
         sealed = json.loads(checksum_file(out, run).read_text())
-    except (OSError, json.JSONDecodeError):
-        sealed = None
+        records = run_csv(out, run).read_bytes()
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError):
+        return None
     if not isinstance(sealed, dict) or set(sealed) != {"csv", "agent", "config"}:
-        has_files = run_csv(out, run).exists() or agent_file(out, run).exists()
-        return "altered" if has_files else "missing"
-    now = _digests(out, run)
-    if sealed.get("config") != now["config"]:
+        return None
+    now = _digests(out, run, records)
+    if sealed["config"] != now["config"]:
         raise ValueError(
             f"{out / 'config.json'} was edited after run {run} was written, so it no longer "
             "records what produced the runs; restore it or start a new folder"
         )
-    if sealed != now or read_run(run_csv(out, run), episodes) is None:
-        return "altered"
-    return "done"
+    return parse_run(records, episodes) if sealed == now else None
 
 
-def read_run(path: Path, episodes: int) -> dict[str, np.ndarray] | None:
-    """A finished run's records, or None when the file is missing or not a whole run."""
+def run_state(out: Path, run: int, episodes: int) -> str:
+    """ "done" (sealed and intact), "missing" (never started writing) or "altered" (files
+    changed since they were sealed, or a run stopped between its writes)."""
+    if sealed_run(out, run, episodes) is not None:
+        return "done"
+    files = (run_csv(out, run), agent_file(out, run), checksum_file(out, run))
+    return "altered" if any(f.exists() for f in files) else "missing"
+
+
+def parse_run(data: bytes, episodes: int) -> dict[str, np.ndarray] | None:
+    """A run's records from its CSV's bytes, or None when they are not a whole run."""
     try:
-        rows = list(csv.DictReader(path.read_text().splitlines()))
+        rows = list(csv.DictReader(data.decode().splitlines()))
         if len(rows) != episodes or tuple(rows[0]) != COLUMNS:
             return None
         return {c: np.array([float(r[c]) for r in rows]) for c in COLUMNS}
-    except (OSError, ValueError, KeyError, IndexError):
+    except (UnicodeDecodeError, ValueError, KeyError, IndexError):
         return None
 
 
@@ -194,8 +204,9 @@ def execute_run(experiment: dict, run: int, out: str, progress=None) -> int:
     agent, records = learn_run(experiment, run, progress)
     out_dir = Path(out)
     agent.save(agent_file(out_dir, run))
-    atomic_write_text(run_csv(out_dir, run), records_csv(run, records))
-    write_checksums(out_dir, run)
+    text = records_csv(run, records)
+    atomic_write_text(run_csv(out_dir, run), text)
+    write_checksums(out_dir, run, text.encode())
     return int(np.nansum(records["steps"]))
 
 
@@ -400,11 +411,11 @@ def _drain(messages, progress) -> None:
 def collect(exp: Experiment, out: Path) -> dict[str, np.ndarray]:
     """All runs' records as (runs, episodes) arrays; an error if a run is unfinished or its
     files do not match their checksums."""
-    missing = [r for r in range(exp.runs) if run_state(out, r, exp.episodes) != "done"]
+    runs = [sealed_run(out, r, exp.episodes) for r in range(exp.runs)]
+    missing = [r for r, records in enumerate(runs) if records is None]
     if missing:
         raise RuntimeError(
             f"{out}: runs {missing} have no complete results, or their files do not match "
             "their checksums; run the same experiment again to redo them"
         )
-    runs = [read_run(run_csv(out, r), exp.episodes) for r in range(exp.runs)]
     return {c: np.stack([records[c] for records in runs]) for c in COLUMNS}

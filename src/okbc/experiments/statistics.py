@@ -82,10 +82,23 @@ def conservative_bound(values: np.ndarray, higher_is_better: bool) -> float:
     """The bound of the mean's bootstrap 95% interval on the bad side, signed so that lower is
     better: the tuning criterion. A setting must be good on every tuning seed, not on average;
     the best mean alone favours settings on the edge of stability."""
-    mean, (low, high) = mean_interval(values)
+    return bad_side_bound(*mean_interval(values), higher_is_better)
+
+
+def bad_side_bound(mean: float, interval: tuple[float, float], higher_is_better: bool) -> float:
+    """:func:`conservative_bound` of an interval already computed by :func:`mean_interval`."""
+    low, high = interval
     if not np.isfinite(low):  # one run: no interval
         low = high = mean
     return -low if higher_is_better else high
+
+
+def interval_text(mean: float, interval: tuple[float, float]) -> str:
+    """``mean [low, high]`` as the reports print it (the mean alone without an interval)."""
+    low, high = interval
+    if not np.isfinite(low):
+        return f"{mean:,.0f}"
+    return f"{mean:,.0f} [{low:,.0f}, {high:,.0f}]"
 
 
 def holm(p_values: list[float]) -> list[float]:

@@ -58,7 +58,7 @@ from okbc.experiments.runner import (
     Progress,
     claim_folder,
     learn_run,
-    read_run,
+    parse_run,
     records_csv,
 )
 from okbc.experiments.statistics import impute_failures, mean_interval
@@ -194,23 +194,25 @@ def _save(out: Path, unit: Unit, text: str) -> None:
     atomic_write_text(unit_json(out, unit), json.dumps(seal, indent=2) + "\n")
 
 
+def read_unit(out: Path, unit: Unit) -> dict[str, np.ndarray] | None:
+    """A finished unit's records, or None unless it is sealed and its CSV matches the seal."""
+    try:
+        seal = json.loads(unit_json(out, unit).read_text())
+        data = unit_csv(out, unit).read_bytes()
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError):
+        return None
+    if seal != {**unit.content, "csv_sha256": _sha256(data)}:
+        return None
+    return parse_run(data, unit.experiment.episodes)
+
+
 def unit_state(out: Path, unit: Unit) -> str:
     """ "done" (sealed, intact, whole), "missing" (never finished) or "altered" (a file was
     edited, truncated or deleted, or the run stopped between the two writes)."""
-    csv_path, json_path = unit_csv(out, unit), unit_json(out, unit)
-    if not csv_path.exists() and not json_path.exists():
-        return "missing"
-    try:
-        seal = json.loads(json_path.read_text())
-        data = csv_path.read_bytes()
-    except (OSError, json.JSONDecodeError, UnicodeDecodeError):
-        return "altered"
-    intact = (
-        isinstance(seal, dict)
-        and seal == {**unit.content, "csv_sha256": _sha256(data)}
-        and read_run(csv_path, unit.experiment.episodes) is not None
-    )
-    return "done" if intact else "altered"
+    if read_unit(out, unit) is not None:
+        return "done"
+    files = (unit_csv(out, unit), unit_json(out, unit))
+    return "altered" if any(f.exists() for f in files) else "missing"
 
 
 def run_sweep(
@@ -264,13 +266,6 @@ def run_units(
         _run_on_dask(pending, out, scheduler, progress)
     elif pending:
         _run_locally(pending, out, workers, progress, pool)
-
-
-def read_unit(out: Path, unit: Unit) -> dict[str, np.ndarray] | None:
-    """A finished unit's records (sealed and intact), or None."""
-    if unit_state(out, unit) != "done":
-        return None
-    return read_run(unit_csv(out, unit), unit.experiment.episodes)
 
 
 def _finished(out: Path, unit: Unit, text: str, progress: Progress) -> None:

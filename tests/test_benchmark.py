@@ -24,10 +24,18 @@ TASKS = (
     Task("cp", "cartpole", "rlglue", 4, {"max_steps": 300}, "tiny Cart-Pole"),
 )
 METHODS = (
-    Method("kc_sarsa", "kernel_clustering", "sarsa_lambda", "clustering", {}, {"alpha": [0.05]}),
-    Method("fourier", "fourier", "sarsa_lambda", "Fourier", {"order": 1}, {"alpha": [0.005]}),
+    # Two settings each, far apart, so that choosing between them matters.
     Method(
-        "rbf_lspi", "rbf", "online_lspi", "RBF LSPI", {"n_centers": 3}, {"regularization": [1.0]}
+        "kc_sarsa", "kernel_clustering", "sarsa_lambda", "clustering", {}, {"alpha": [0.05, 0.5]}
+    ),
+    Method("fourier", "fourier", "sarsa_lambda", "Fourier", {"order": 1}, {"alpha": [0.005, 0.1]}),
+    Method(
+        "rbf_lspi",
+        "rbf",
+        "online_lspi",
+        "RBF LSPI",
+        {"n_centers": 3},
+        {"regularization": [1.0, 100.0]},
     ),
 )
 CHECK = Method("check", "tile_coding", "sarsa_lambda", "tiles", {"alpha": 0.5}, {}, ("mc",))
@@ -61,7 +69,7 @@ def test_every_method_has_the_same_budget_and_every_setting_builds():
     for task, method in suite.pairs():
         for setting in method.settings_grid():
             bench.experiment(task, method, setting, 1, bench.TUNING_SEED, bench.FULL)
-    unequal = Method("x", "fourier", "sarsa_lambda", "x", {}, {"alpha": [0.1, 0.2]})
+    unequal = Method("x", "fourier", "sarsa_lambda", "x", {}, {"alpha": [0.1, 0.2, 0.4]})
     with pytest.raises(ValueError, match="same tuning budget"):
         Suite(TINY, TASKS, (*METHODS, unequal))
 
@@ -112,10 +120,13 @@ def test_the_chosen_setting_has_the_best_bound_of_the_tuning_scores(tiny):
     _, out = tiny
     for row in report(out)["rows"]:
         scores = row["tuning"]["scores"]
-        assert len(scores) == 1
+        assert len(scores) == 2
         assert row["chosen"] == min(scores, key=lambda s: s["bound"])["setting"]
         assert row["tuning"]["seed"] == bench.TUNING_SEED
         assert row["tuning"]["task"] == row["task"]
+    chosen = {json.dumps(r["chosen"]) for r in report(out)["rows"]}
+    firsts = {json.dumps(r["tuning"]["scores"][0]["setting"]) for r in report(out)["rows"]}
+    assert chosen != firsts  # not simply the first setting every time
 
 
 def test_a_rows_command_reruns_its_numbers_with_okbc_run(tiny, tmp_path):

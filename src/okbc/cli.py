@@ -22,6 +22,7 @@ from okbc.experiments.config import (
     parameters,
     parse_assignments,
 )
+from okbc.experiments.results import Results
 from okbc.experiments.runner import agent_file
 from okbc.experiments.sweep import load_sweep, load_sweep_folder, run_sweep, sensitivity_table
 from okbc.validation import check_int
@@ -196,8 +197,7 @@ def experiment_from_args(args: argparse.Namespace) -> Experiment:
 def cmd_run(args: argparse.Namespace) -> int:
     exp = experiment_from_args(args)  # refused here, before any work, if anything is off
     out = args.out or Path("results") / exp.name
-    run_experiment(exp, out, args.workers)
-    result = load_results(out)
+    result = Results(exp, run_experiment(exp, out, args.workers), out, {})  # no second read
     steps = result.scored()  # a diverged run's missing episodes count as failures
     diverged = (
         f"; {result.diverged_runs} of {steps.shape[0]} runs diverged (counted as failures "

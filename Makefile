@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: test reproduce results benchmark lint bench clean
+.PHONY: test reproduce results benchmark online-basis lint bench clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -27,6 +27,15 @@ results: $(VENV)/.installed-test
 # The full benchmark behind docs/results/BENCHMARK.md: about 45 minutes on 2 cores.
 benchmark: $(VENV)/.installed-test
 	$(BIN)/okbc benchmark --full --out results/benchmark-full --report docs/results
+
+# docs/results/ONLINE_BASIS.md: the state clustering's ablation on tuning seeds (about 15 minutes
+# on 2 cores) and its benchmark rows; after `make benchmark`.
+ABLATIONS := mountain_car acrobot cartpole_rlglue_reward
+online-basis: $(VENV)/.installed-test
+	for task in $(ABLATIONS); do \
+		$(BIN)/okbc sweep docs/results/online_basis/$$task.toml --out results/ablation-$$task || exit 1; \
+	done
+	$(BIN)/python docs/results/online_basis/report.py
 
 lint: $(VENV)/.installed-test
 	$(BIN)/ruff check src tests benchmarks

@@ -27,6 +27,7 @@ def settings(**overrides):
         lam=0.5,
         epsilon=0.0,
         replacing=False,
+        normalize_alpha=False,
         new_weight=0,
         new_weight_scale=0.0,
         cluster_first=True,
@@ -367,3 +368,15 @@ def test_an_array_header_claiming_terabytes_is_refused_before_reading(tmp_path):
             archive.writestr(name, data)
     with pytest.raises(AgentFileError, match=r"array 'w' claims shape \(10000000000000,\)"):
         SarsaLambda.load(path)
+
+
+def test_a_normalized_step_moves_q_by_alpha_times_the_td_error():
+    """With lambda = 0, alpha / phi^T phi makes Q(s, a) move by exactly alpha * delta, whatever
+    the features' norm (the plain step moves it by alpha * delta * phi^T phi)."""
+    phi_s = np.array([[3.0, 0.0], [4.0, 0.0]])  # phi^T phi = 25
+    for normalize_alpha, moved in ((True, 0.1), (False, 0.1 * 25)):
+        w = np.zeros(2)
+        s = settings(lam=0.0, normalize_alpha=normalize_alpha)
+        delta = sarsa_update(phi_s, 0, w, np.zeros(2), np.ones(2), s, reward=1.0)
+        assert delta == 1.0
+        assert phi_s[:, 0] @ w == pytest.approx(moved)

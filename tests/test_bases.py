@@ -31,8 +31,9 @@ def visit(basis, s, a):
     """One clustering step for (s, a), as the agent does it; returns the changed index."""
     s = np.asarray(s, dtype=float)
     phi = phi_of(basis, s)
-    basis.n_features, changed = kc.adapt(basis.state, basis.n_features, s, a, phi, 0.0)
-    return changed
+    basis.n_features, first, last = kc.adapt(basis.state, basis.n_features, s, a, phi, 0.0)
+    assert last == first + 1  # one cluster changes per visit
+    return first
 
 
 def test_state_kernel_is_eq_10():

@@ -20,8 +20,8 @@ from okbc.experiments.statistics import conservative_bound, holm
 
 TINY = Protocol("test", tuning_runs=2, report_runs=3, max_episodes=None)
 TASKS = (
-    Task("mc", "mountain_car", "rlglue", 4, {"max_steps": 2000}, "tiny Mountain Car"),
-    Task("cp", "cartpole", "rlglue", 4, {"max_steps": 300}, "tiny Cart-Pole"),
+    Task("mountain_car", "mountain_car", "rlglue", 4, {"max_steps": 2000}, "tiny Mountain Car"),
+    Task("cartpole_rlglue_reward", "cartpole", "rlglue", 4, {"max_steps": 300}, "tiny Cart-Pole"),
 )
 METHODS = (
     # Two settings each, far apart, so that choosing between them matters.
@@ -37,8 +37,19 @@ METHODS = (
         {"n_centers": 3},
         {"regularization": [1.0, 100.0]},
     ),
+    # okbc's own basis, whose knob sets two settings at once
+    Method(
+        "sc",
+        "state_clustering",
+        "true_online_sarsa_lambda",
+        "state clustering",
+        {"alpha": 0.25},
+        {"kernels": [{"normalized": False, "levels": 3}, {"normalized": True, "levels": 1}]},
+    ),
 )
-CHECK = Method("check", "tile_coding", "sarsa_lambda", "tiles", {"alpha": 0.5}, {}, ("mc",))
+CHECK = Method(
+    "check", "tile_coding", "sarsa_lambda", "tiles", {"alpha": 0.5}, {}, ("mountain_car",)
+)
 
 
 def test_settings_at_an_end_of_a_grid_axis_are_flagged():
@@ -131,7 +142,8 @@ def test_the_chosen_setting_has_the_best_bound_of_the_tuning_scores(tiny):
 
 def test_a_rows_command_reruns_its_numbers_with_okbc_run(tiny, tmp_path):
     _, out = tiny
-    row = next(r for r in report(out)["rows"] if r["method"] == "rbf_lspi" and r["task"] == "cp")
+    rows = report(out)["rows"]
+    row = next(r for r in rows if r["method"] == "rbf_lspi" and r["task"].startswith("cartpole"))
     argv = [*shlex.split(row["command"])[1:], "--out", str(tmp_path / "again"), "--workers", "1"]
     assert cli.main(argv) == 0
     with open(tmp_path / "again" / "episodes.csv") as f:
@@ -166,6 +178,40 @@ def test_running_again_resumes_and_a_different_suite_is_refused(tiny):
     other = Suite(Protocol("other", 2, 4), TASKS, METHODS, CHECK)
     with pytest.raises(ValueError, match="holds a different benchmark"):
         bench.benchmark(out / "runs", workers=1, stream=None, suite=other)
+
+
+def test_a_knob_of_several_settings_sets_them_all():
+    grid = METHODS[-1].settings_grid()
+    assert grid == [{"normalized": False, "levels": 3}, {"normalized": True, "levels": 1}]
+    assert bench.grid_edges({"kernels": [{"levels": 1}] * 3}, grid[0]) == []
+
+
+def test_the_new_basis_is_compared_with_its_rivals_and_the_verdict_follows(tiny):
+    _, out = tiny
+    data = report(out)
+    rows = {(r["task"], r["method"]): r for r in data["rows"]}
+    comparisons = data["new_basis"]["comparisons"]
+    assert {c["task"] for c in comparisons} == {t.key for t in TASKS}
+    for c in comparisons:
+        ours, rival = rows[c["task"], c["method"]], rows[c["task"], c["rival"]]
+        assert ours["basis"] == "state_clustering" and rival["basis"] == "fourier"
+        assert set(ours["chosen"]) == {"normalized", "levels"}
+        assert c["difference"] == pytest.approx(ours["auc_mean"] - rival["auc_mean"])
+        low, high = c["difference_ci"]
+        sign = 1 if c["task"].startswith("cartpole") else -1  # +1 where longer is better
+        significant = c["p_holm"] < 0.05
+        better = significant and (low > 0 if sign > 0 else high < 0)
+        worse = significant and (high < 0 if sign > 0 else low > 0)
+        (o_low, o_high), (r_low, r_high) = ours["auc_ci"], rival["auc_ci"]
+        apart = o_low > r_high if sign > 0 else o_high < r_low
+        expected = (
+            "beats it, intervals apart" if better and apart
+            else "better, but the intervals overlap" if better
+            else "worse" if worse
+            else "not shown different"
+        )  # fmt: skip
+        assert c["verdict"] == expected
+    assert "Where okbc's state clustering stands" in (out / "report" / "BENCHMARK.md").read_text()
 
 
 def test_bad_workers_are_refused_before_anything_is_written(tmp_path, capsys):

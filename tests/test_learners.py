@@ -14,7 +14,7 @@ import okbc  # noqa: F401
 from okbc import cli
 from okbc.agents import LEARNERS, AgentFileError, DivergenceError, LinearAgent, load
 from okbc.agents.base import RECORD_KEYS
-from okbc.bases import BASES
+from okbc.bases import BASES, FixedBasis
 from okbc.envs import CartPole
 
 TASKS = [
@@ -50,8 +50,11 @@ def make_agent(learner, basis, env, bounds=None, seed=3, path="auto", **kwargs):
 
 def every_array(agent: LinearAgent) -> dict[str, np.ndarray]:
     """Everything the agent learns, by name."""
-    n = agent.basis.n_features
-    arrays = {f"basis.{k}": v[:n] for k, v in agent.basis.arrays().items()}
+    n, capacity = agent.basis.n_features, agent.basis.capacity
+    # a basis's arrays may have a row per feature or per unit of several (a centre's M)
+    arrays = {
+        f"basis.{k}": v[: n * v.shape[0] // capacity] for k, v in agent.basis.arrays().items()
+    }
     arrays.update({f"learner.{k}": v for k, v in agent.arrays.items()})
     arrays.update(w=agent.w[:n], scale=agent.scale[:n], rng=agent._rng)
     return arrays
@@ -93,21 +96,29 @@ def test_compiled_and_generic_paths_give_identical_numbers(learner, basis, env_i
     assert_same_agent(a, b)
 
 
+GROWING = [name for name, cls in BASES.items() if not issubclass(cls, FixedBasis)]
+# Small enough to grow well past 64 features in two Acrobot episodes.
+GROWING_SETTINGS = {"state_clustering": {"width": 0.03}}
+
+
+@pytest.mark.parametrize("basis", GROWING)
 @pytest.mark.parametrize("learner", LEARNERS)
-def test_growth_into_doubling_capacity_changes_no_number(learner):
+def test_growth_into_doubling_capacity_changes_no_number(learner, basis):
     env_id = "okbc/Acrobot-RLGlue-v0"
     agents = {}
     for capacity in (1, 4096):
         cls = LEARNERS[learner]
-        basis = BASES["kernel_clustering"](initial_capacity=capacity)
-        agents[capacity] = cls(make_env(env_id, 400), basis, seed=2)
+        grown = BASES[basis](initial_capacity=capacity, **GROWING_SETTINGS.get(basis, {}))
+        agents[capacity] = cls(make_env(env_id, 400), grown, seed=2)
     small, large = agents[1], agents[4096]
     np.testing.assert_array_equal(
         small.learn(episodes=2)["steps"], large.learn(episodes=2)["steps"]
     )
     n = small.basis.n_features
     assert n > 64
-    assert small.w.shape[0] == small.basis.capacity == 2 ** int(np.ceil(np.log2(n)))
+    first = LEARNERS[learner](make_env(env_id), BASES[basis](initial_capacity=1)).basis.capacity
+    doublings = int(np.ceil(np.log2(n / first)))
+    assert small.w.shape[0] == small.basis.capacity == first * 2**doublings
     for name, array in small.arrays.items():
         assert array.ndim == 0 or array.shape[0] in (1, small.w.shape[0]), name
     assert_same_agent(small, large)

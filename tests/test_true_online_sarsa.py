@@ -12,7 +12,7 @@ from okbc.agents import _kernels as K
 from okbc.bases import Fourier, KernelClustering
 
 
-def settings(alpha, gamma, lam):
+def settings(alpha, gamma, lam, normalize_alpha=False):
     fields = K.COMMON_SETTINGS + TrueOnlineSarsaLambda.settings_fields
     return K.make_settings(
         fields,
@@ -20,6 +20,7 @@ def settings(alpha, gamma, lam):
         gamma=gamma,
         lam=lam,
         epsilon=0.0,
+        normalize_alpha=normalize_alpha,
         new_weight=0,
         new_weight_scale=0.0,
         cluster_first=True,
@@ -123,3 +124,17 @@ def test_it_learns_acrobot():
 def test_bad_settings_are_refused(kwargs, message):
     with pytest.raises(ValueError, match=message):
         TrueOnlineSarsaLambda(gym.make("okbc/MountainCar-v0"), Fourier(), **kwargs)
+
+
+def test_a_normalized_step_is_the_plain_one_at_alpha_over_phi_squared():
+    phis = np.array([[2.0, 0.0], [1.0, 0.5], [0.0, 1.0]])
+    norm = phis[:, 0] @ phis[:, 0]
+    weights = {}
+    for alpha, normalize_alpha in ((0.2, True), (0.2 / norm, False)):
+        w, e, q_old = np.array([0.1, 0.2, -0.3]), np.array([0.5, 0.0, 0.1]), np.array([0.05])
+        true_online_sarsa.update(
+            (e, q_old), w, np.ones(3), phis, 0, phis, 1, 3, -1.0, False,
+            settings(alpha, 0.9, 0.8, normalize_alpha),
+        )  # fmt: skip
+        weights[normalize_alpha] = w
+    np.testing.assert_allclose(weights[True], weights[False], rtol=1e-12)

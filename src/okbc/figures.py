@@ -118,7 +118,8 @@ def basis_sizes(results: Sequence[Results], base: Path) -> list[Path]:
 
 def mountain_car_clusters(agent_path: Path, base: Path, resolution: int = 160) -> list[Path]:
     """A learned Mountain Car agent: greedy policy as background, clusters as 1-sigma ellipses
-    coloured by their most probable action."""
+    coloured by their most probable action (state clustering's centres in greys, one per
+    width)."""
     agent = agents.load(agent_path)
     basis = agent.basis
     (x_lo, v_lo), (x_hi, v_hi) = basis.lo, basis.lo + basis.span
@@ -147,6 +148,11 @@ def mountain_car_clusters(agent_path: Path, base: Path, resolution: int = 160) -
                 )
             )
         count = f"{len(centres)} clusters"
+    elif hasattr(basis, "centres"):  # state clustering: centres serve every action
+        shades = {w: 0.25 + 0.5 * i for i, w in enumerate(np.unique(basis.widths[:, 0]))}
+        for (x, v), (sx, sv) in zip(basis.centres, basis.widths, strict=True):
+            ax.add_patch(Ellipse((x, v), 2 * sx, 2 * sv, fill=False, lw=0.6, color=str(shades[sx])))
+        count = f"{len(basis.centres)} centres, {len(shades)} widths"
     else:
         count = f"{basis.n_features} Fourier features"
     for a, name in enumerate(ACTION_NAMES["mountain_car"]):

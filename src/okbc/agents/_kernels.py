@@ -120,6 +120,20 @@ def q_value(phi, n, w, a):
 
 
 @njit(cache=True)
+def step_size(settings, phi, n, a):
+    """The learner's alpha, or with ``normalize_alpha`` alpha / phi(s, a)^T phi(s, a) (the
+    normalised LMS step: the update moves Q(s, a) by the same fraction of the TD error whatever
+    the features' norm, as a growing basis changes it)."""
+    p = settings[0]
+    if not p.normalize_alpha:
+        return p.alpha
+    norm = 0.0
+    for f in range(n):
+        norm += phi[f, a] * phi[f, a]
+    return p.alpha / norm if norm > 0.0 else p.alpha
+
+
+@njit(cache=True)
 def select_action(q, epsilon, rng):
     """Greedy in Q (Algorithm 1, line 4) with ties broken at random; epsilon-greedy if > 0."""
     n_actions = q.shape[0]
@@ -156,29 +170,46 @@ def record_step(record, reward, delta):
     r.mean_abs_td_error += (abs(delta) - r.mean_abs_td_error) / r.steps
 
 
-def visit(basis, n, s, a, phi_s, q_sa, w, delta, settings, rng, s_prev, phi_prev):
+def visit(basis, n, s, a, phi_s, q, w, delta, settings, rng, s_prev, phi_prev):
     """Let the basis adapt to x = (s, a) (Algorithm 1, lines 5-12); returns the new size.
 
-    ``delta`` is the latest TD error (for a basis that grows where the error is). A created
-    feature gets its weight (line 8); the one feature that changed is recomputed in ``phi_s``
-    and, when ``phi_prev`` is given (Algorithm 1's order), in ``phi_prev`` at ``s_prev``, so
-    that the update sees the basis after the visit.
+    ``q`` holds Q(s, .) before the visit and ``delta`` the latest TD error (for a basis that
+    grows where the error is). The features that changed are recomputed in ``phi_s`` and, when
+    ``phi_prev`` is given (Algorithm 1's order), in ``phi_prev`` at ``s_prev``, so that the
+    update sees the basis after the visit; each created feature gets its weight (line 8).
     """
-    n_new, changed = adapt(basis, n, s, a, phi_s, delta)
-    if changed < 0:
-        return n
-    if n_new > n:
-        p = settings[0]
+    n_new, first, last = adapt(basis, n, s, a, phi_s, delta)
+    if first == 0 and last == n_new > 1:  # all changed (normalised features): one pass
+        features(basis, n_new, s, phi_s)
+        if phi_prev is not None:
+            features(basis, n_new, s_prev, phi_prev)
+    else:
+        for f in range(first, last):
+            refresh(basis, f, s, phi_s)
+            if phi_prev is not None:
+                refresh(basis, f, s_prev, phi_prev)
+    p = settings[0]
+    for f in range(n, n_new):
         if p.new_weight == 1:
-            w[changed] = p.new_weight_scale * (2.0 * uniform(rng) - 1.0)
+            w[f] = p.new_weight_scale * (2.0 * uniform(rng) - 1.0)
         elif p.new_weight == 2:
-            w[changed] = q_sa
+            w[f] = q[feature_action(phi_s, f, a)]
         else:
-            w[changed] = 0.0
-    refresh(basis, changed, s, phi_s)
-    if phi_prev is not None:
-        refresh(basis, changed, s_prev, phi_prev)
+            w[f] = 0.0
     return n_new
+
+
+@njit(cache=True)
+def feature_action(phi, f, a):
+    """The action whose Q a new feature f starts from: the visited one where f is active for it
+    (a feature of every action, as the paper's clusters), else the first action f serves (a
+    feature of one action's block)."""
+    if phi[f, a] != 0.0:
+        return a
+    for b in range(phi.shape[1]):
+        if phi[f, b] != 0.0:
+            return b
+    return a
 
 
 def begin_episode(basis, n, w, learner, phi_s, q, s, settings, rng):
@@ -187,7 +218,7 @@ def begin_episode(basis, n, w, learner, phi_s, q, s, settings, rng):
     features(basis, n, s, phi_s)
     q_values(phi_s, n, w, q)
     a = select_action(q, learner_exploration(learner, settings), rng)
-    n = visit(basis, n, s, a, phi_s, q[a], w, 0.0, settings, rng, s, None)
+    n = visit(basis, n, s, a, phi_s, q, w, 0.0, settings, rng, s, None)
     return a, n
 
 
@@ -226,9 +257,7 @@ def transition(
     a_next = select_action(q, learner_exploration(learner, settings), rng)
     p = settings[0]
     if p.cluster_first:
-        n = visit(
-            basis, n, s_next, a_next, phi_next, q[a_next], w, last_delta, settings, rng, s, phi_s
-        )
+        n = visit(basis, n, s_next, a_next, phi_next, q, w, last_delta, settings, rng, s, phi_s)
         delta = learner_update(
             learner, w, scale, phi_s, a, phi_next, a_next, n, reward, False, settings
         )
@@ -236,9 +265,7 @@ def transition(
         delta = learner_update(
             learner, w, scale, phi_s, a, phi_next, a_next, n, reward, False, settings
         )
-        n = visit(
-            basis, n, s_next, a_next, phi_next, q[a_next], w, delta, settings, rng, s_next, None
-        )
+        n = visit(basis, n, s_next, a_next, phi_next, q, w, delta, settings, rng, s_next, None)
     record_step(record, reward, delta)
     return a_next, n, delta
 

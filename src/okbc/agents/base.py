@@ -45,7 +45,7 @@ from okbc.agents import _kernels as K
 from okbc.bases import BASES, Basis
 from okbc.bases.base import scale_state
 from okbc.envs import OkbcEnv
-from okbc.validation import check_choice, check_in_range, check_int
+from okbc.validation import check_bool, check_choice, check_in_range, check_int
 
 PATHS = ("auto", "compiled", "generic")
 FILE_FORMAT = "okbc.agent/1"
@@ -69,6 +69,13 @@ def resolve_alpha(alpha: float | None, basis: Basis) -> float:
     if alpha is None:
         return basis.default_alpha
     return check_in_range("alpha", alpha, 0.0, np.inf, low_open=True, high_open=True)
+
+
+def resolve_normalize_alpha(normalize_alpha: bool | None, basis: Basis) -> bool:
+    """Whether the step is alpha / phi^T phi: as given, or the basis's default for ``None``."""
+    if normalize_alpha is None:
+        return check_basis(basis).default_normalize_alpha
+    return check_bool("normalize_alpha", normalize_alpha)
 
 
 def check_basis(basis: object) -> Basis:

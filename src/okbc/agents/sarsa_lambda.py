@@ -10,7 +10,7 @@ Per transition (Eqs. 6-7 of the paper), with per-feature step multipliers ``scal
     delta = r + gamma Q(s', a') - Q(s, a)          (r - Q(s, a) at a terminal state)
     e     = gamma lambda e + phi(s, a)              (accumulating; "replacing": the larger of
                                                      the two in magnitude, per feature)
-    w    += alpha delta scale * e
+    w    += alpha delta scale * e                 (alpha / phi^T phi with normalize_alpha)
 """
 
 from __future__ import annotations
@@ -19,8 +19,8 @@ import gymnasium as gym
 import numpy as np
 from numba import njit
 
-from okbc.agents._kernels import LearnerKernels, constant_exploration, q_value
-from okbc.agents.base import LinearAgent, resolve_alpha
+from okbc.agents._kernels import LearnerKernels, constant_exploration, q_value, step_size
+from okbc.agents.base import LinearAgent, resolve_alpha, resolve_normalize_alpha
 from okbc.bases import Basis
 from okbc.bases.base import grow_rows
 from okbc.validation import check_choice, check_in_range
@@ -40,7 +40,7 @@ def update(arrays, w, scale, phi_s, a, phi_next, a_next, n, reward, terminated, 
     target = reward if terminated else reward + p.gamma * q_value(phi_next, n, w, a_next)
     delta = target - q_value(phi_s, n, w, a)
     decay = p.gamma * p.lam
-    step = p.alpha * delta
+    step = step_size(settings, phi_s, n, a) * delta
     for f in range(n):
         trace = decay * e[f]
         feature = phi_s[f, a]
@@ -74,6 +74,9 @@ class SarsaLambda(LinearAgent):
         Exploration; 0 is Algorithm 1's greedy policy. Ties are always broken at random.
     traces : {"accumulating", "replacing"}, default "accumulating"
         How a visited feature's trace is set.
+    normalize_alpha : bool or None, default None
+        Step alpha / phi(s, a)^T phi(s, a) instead of alpha (normalised LMS); ``None`` takes
+        the basis's ``default_normalize_alpha`` (True for StateClustering only).
     """
 
     name = "sarsa_lambda"
@@ -84,6 +87,7 @@ class SarsaLambda(LinearAgent):
         ("lam", np.float64),
         ("epsilon", np.float64),
         ("replacing", np.bool_),
+        ("normalize_alpha", np.bool_),
     )
     array_names = ("e",)
 
@@ -96,6 +100,7 @@ class SarsaLambda(LinearAgent):
         lam: float = 0.9,
         epsilon: float = 0.0,
         traces: str = "accumulating",
+        normalize_alpha: bool | None = None,
         seed: int | None = None,
         path: str = "auto",
     ) -> None:
@@ -103,6 +108,7 @@ class SarsaLambda(LinearAgent):
         self.lam = check_in_range("lam", lam, 0.0, 1.0)
         self.epsilon = check_in_range("epsilon", epsilon, 0.0, 1.0)
         self.traces = check_choice("traces", traces, TRACES)
+        self.normalize_alpha = resolve_normalize_alpha(normalize_alpha, basis)
         super().__init__(env, basis, gamma=gamma, seed=seed, path=path)
 
     def learner_settings(self) -> dict:
@@ -111,6 +117,7 @@ class SarsaLambda(LinearAgent):
             "lam": self.lam,
             "epsilon": self.epsilon,
             "replacing": self.traces == "replacing",
+            "normalize_alpha": self.normalize_alpha,
         }
 
     def new_arrays(self, capacity: int) -> dict[str, np.ndarray]:

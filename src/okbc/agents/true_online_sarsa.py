@@ -24,8 +24,8 @@ import gymnasium as gym
 import numpy as np
 from numba import njit
 
-from okbc.agents._kernels import LearnerKernels, constant_exploration, q_value
-from okbc.agents.base import LinearAgent, resolve_alpha
+from okbc.agents._kernels import LearnerKernels, constant_exploration, q_value, step_size
+from okbc.agents.base import LinearAgent, resolve_alpha, resolve_normalize_alpha
 from okbc.bases import Basis
 from okbc.bases.base import grow_rows
 from okbc.validation import check_in_range
@@ -47,12 +47,13 @@ def update(arrays, w, scale, phi_s, a, phi_next, a_next, n, reward, terminated, 
     target = reward if terminated else reward + p.gamma * q_next
     delta = target - q
     decay = p.gamma * p.lam
+    alpha = step_size(settings, phi_s, n, a)
     dot = 0.0  # sum_j alpha_j e_j phi_j, with the traces before this step
     for f in range(n):
         dot += scale[f] * e[f] * phi_s[f, a]
-    dutch = decay * p.alpha * dot
-    step = p.alpha * delta
-    correction = p.alpha * (q - q_old[0])
+    dutch = decay * alpha * dot
+    step = alpha * delta
+    correction = alpha * (q - q_old[0])
     for f in range(n):
         feature = phi_s[f, a]
         e[f] = decay * e[f] + feature - dutch * feature
@@ -81,12 +82,21 @@ class TrueOnlineSarsaLambda(LinearAgent):
         Trace decay; 0 gives SARSA(0).
     epsilon : float in [0, 1], default 0.0
         Exploration; ties are always broken at random.
+    normalize_alpha : bool or None, default None
+        Step alpha_t = alpha / phi(s, a)^T phi(s, a) instead of alpha (normalised LMS), in the
+        trace's correction as in the weights; ``None`` takes the basis's
+        ``default_normalize_alpha`` (True for StateClustering only).
     """
 
     name = "true_online_sarsa_lambda"
     title = "true online SARSA(λ)"
     kernels = LearnerKernels(begin, update, grow, constant_exploration)
-    settings_fields = (("alpha", np.float64), ("lam", np.float64), ("epsilon", np.float64))
+    settings_fields = (
+        ("alpha", np.float64),
+        ("lam", np.float64),
+        ("epsilon", np.float64),
+        ("normalize_alpha", np.bool_),
+    )
     array_names = ("e", "q_old")
 
     def __init__(
@@ -97,16 +107,23 @@ class TrueOnlineSarsaLambda(LinearAgent):
         gamma: float = 1.0,
         lam: float = 0.9,
         epsilon: float = 0.0,
+        normalize_alpha: bool | None = None,
         seed: int | None = None,
         path: str = "auto",
     ) -> None:
         self.alpha = resolve_alpha(alpha, basis)
         self.lam = check_in_range("lam", lam, 0.0, 1.0)
         self.epsilon = check_in_range("epsilon", epsilon, 0.0, 1.0)
+        self.normalize_alpha = resolve_normalize_alpha(normalize_alpha, basis)
         super().__init__(env, basis, gamma=gamma, seed=seed, path=path)
 
     def learner_settings(self) -> dict:
-        return {"alpha": self.alpha, "lam": self.lam, "epsilon": self.epsilon}
+        return {
+            "alpha": self.alpha,
+            "lam": self.lam,
+            "epsilon": self.epsilon,
+            "normalize_alpha": self.normalize_alpha,
+        }
 
     def new_arrays(self, capacity: int) -> dict[str, np.ndarray]:
         return {"e": np.zeros(capacity), "q_old": np.zeros(1)}

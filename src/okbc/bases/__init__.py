@@ -4,6 +4,7 @@ from okbc.bases.base import Basis, FixedBasis
 from okbc.bases.fourier import Fourier
 from okbc.bases.kernel_clustering import KernelClustering
 from okbc.bases.rbf import RBF
+from okbc.bases.state_clustering import StateClustering
 from okbc.bases.tile_coding import TileCoding
 
 # The registry the CLI, configs, ``okbc info``, figures and contract tests read.
@@ -12,6 +13,16 @@ BASES: dict[str, type[Basis]] = {
     Fourier.name: Fourier,
     TileCoding.name: TileCoding,
     RBF.name: RBF,
+    StateClustering.name: StateClustering,
 }
 
-__all__ = ["BASES", "RBF", "Basis", "FixedBasis", "Fourier", "KernelClustering", "TileCoding"]
+__all__ = [
+    "BASES",
+    "RBF",
+    "Basis",
+    "FixedBasis",
+    "Fourier",
+    "KernelClustering",
+    "StateClustering",
+    "TileCoding",
+]

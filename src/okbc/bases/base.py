@@ -6,7 +6,7 @@ whose column ``a`` holds phi(s, a); the agent's linear Q-function is
 a tuple of numpy arrays (``basis.state``; each basis names its fields), which the four numba
 kernels of its :class:`BasisKernels` read and write.
 
-A fixed basis's ``adapt`` returns ``(n, -1)``. A growing one never writes past ``capacity``:
+A fixed basis's ``adapt`` returns ``(n, 0, 0)``. A growing one never writes past ``capacity``:
 before every visit the agent calls ``make_room`` (:mod:`okbc.agents._kernels`), which doubles
 the basis (through ``grow``) and the agent's weights, step sizes and learner's arrays together
 when the basis is full: the one place where capacity changes.
@@ -47,10 +47,12 @@ class BasisKernels(NamedTuple):
         Fill ``phi[:n]`` with phi(s, .).
     ``refresh(state, j, s, phi)``
         Recompute row ``j`` of ``phi`` at ``s`` (after feature ``j`` changed).
-    ``adapt(state, n, s, a, phi_s, td_error) -> (n_new, changed)``
+    ``adapt(state, n, s, a, phi_s, td_error) -> (n_new, first, last)``
         Learn from the visited pair (s, a), given ``phi_s`` = its features and the latest TD
-        error; returns the new feature count and the one feature that changed or was created
-        (-1: none).
+        error; returns the new feature count and the features that changed or were created,
+        ``first..last-1`` (an empty range: none). A basis that creates several features at
+        once (one per action) keeps its capacity and ``max_features`` multiples of that number,
+        so that doubling always leaves room for them.
     ``grow(state, capacity) -> state``
         The same state in arrays of a larger capacity.
     """
@@ -64,8 +66,10 @@ class BasisKernels(NamedTuple):
 class Basis:
     """Base class of okbc's bases. Subclasses set the kernels and implement ``_allocate``."""
 
-    #: step size used when the agent is given ``alpha=None``
+    #: step size used when the agent is given ``alpha=None``, and whether it is divided by
+    #: phi^T phi when the agent is given ``normalize_alpha=None``
     default_alpha: ClassVar[float]
+    default_normalize_alpha: ClassVar[bool] = False
     #: its key in ``okbc.bases.BASES``, and its name in figures and reports
     name: ClassVar[str]
     title: ClassVar[str]
@@ -150,6 +154,28 @@ class Basis:
         return f"{type(self).__name__}({args})"
 
 
+def check_widths(name: str, value) -> None:
+    """A positive number, or a sequence of them (one per state dimension), or a ValueError."""
+    try:
+        widths = np.atleast_1d(np.asarray(value, dtype=np.float64))
+    except (TypeError, ValueError):
+        widths = np.array([np.nan])
+    if widths.ndim != 1 or not np.all(np.isfinite(widths)) or not np.all(widths > 0):
+        raise ValueError(f"{name} must be a positive number or a list of them, got {value!r}")
+
+
+def widths_per_dimension(name: str, value, n_dims: int) -> np.ndarray:
+    """``value`` (checked by :func:`check_widths`) as one float per state dimension."""
+    if np.size(value) not in (1, n_dims):
+        raise ValueError(f"{name} has {np.size(value)} values but states have {n_dims} dimensions")
+    return np.broadcast_to(np.asarray(value, dtype=np.float64), (n_dims,))
+
+
+def widths_param(value):
+    """``value`` as JSON-ready data: a number stays one, a sequence becomes a list of floats."""
+    return value if np.isscalar(value) else list(np.asarray(value, dtype=float))
+
+
 def check_state_bounds(state_bounds) -> np.ndarray:
     try:
         bounds = np.array(state_bounds, dtype=np.float64)
@@ -208,7 +234,7 @@ def grow_rows(array, capacity, fill):
 @njit(cache=True)
 def fixed_adapt(state, n, s, a, phi_s, td_error):
     """``adapt`` of a fixed basis: it learns nothing from visits."""
-    return n, -1
+    return n, 0, 0
 
 
 @njit(cache=True)

@@ -32,7 +32,15 @@ from typing import Any, NamedTuple
 import numpy as np
 from numba import njit
 
-from okbc.bases.base import MAX_FEATURES, Basis, BasisKernels, grow_rows
+from okbc.bases.base import (
+    MAX_FEATURES,
+    Basis,
+    BasisKernels,
+    check_widths,
+    grow_rows,
+    widths_param,
+    widths_per_dimension,
+)
 from okbc.validation import check_choice, check_in_range, check_int
 
 # No warning below this many clusters; above it, more than one per two steps is a runaway.
@@ -149,9 +157,9 @@ def adapt(state, n, s, a, phi_s, td_error):
             winner, best = j, phi_s[j, a]
     if (n == 0 or best < c.k_min) and n < c.max_clusters:
         create_cluster(state, n, s, a)
-        return n + 1, n
+        return n + 1, n, n + 1
     adapt_winner(state, winner, s, a, best)
-    return n, winner
+    return n, winner, winner + 1
 
 
 @njit(cache=True)
@@ -233,12 +241,7 @@ class KernelClustering(Basis):
         super().__init__(state_bounds)
         self.k_min = check_in_range("k_min", k_min, 0.0, 1.0, low_open=True)
         self.eta = check_in_range("eta", eta, 0.0, 1.0, low_open=True, high_open=True)
-        try:
-            sigma = np.atleast_1d(np.asarray(sigma0, dtype=np.float64))
-        except (TypeError, ValueError):
-            sigma = np.array([np.nan])
-        if sigma.ndim != 1 or not np.all(np.isfinite(sigma)) or not np.all(sigma > 0):
-            raise ValueError(f"sigma0 must be a positive number or a list of them, got {sigma0!r}")
+        check_widths("sigma0", sigma0)
         self.sigma0 = sigma0
         self.initial_action_prob = check_in_range(
             "initial_action_prob", initial_action_prob, 0.0, 1.0, low_open=True
@@ -260,11 +263,7 @@ class KernelClustering(Basis):
     kernels = BasisKernels(features, refresh, adapt, grow)
 
     def _allocate(self) -> None:
-        if np.size(self.sigma0) not in (1, self.n_dims):
-            raise ValueError(
-                f"sigma0 has {np.size(self.sigma0)} values but states have {self.n_dims} dimensions"
-            )
-        sigma = np.broadcast_to(np.asarray(self.sigma0, dtype=np.float64), (self.n_dims,))
+        sigma = widths_per_dimension("sigma0", self.sigma0, self.n_dims)
         m, p = self.n_actions, self.initial_action_prob
         total = 1.0 / p if self.prior_count is None else float(self.prior_count)
         other = (1.0 - p) * total / (m - 1) if m > 1 else 0.0
@@ -351,11 +350,10 @@ class KernelClustering(Basis):
     # -- plain data ----------------------------------------------------------------------------
 
     def get_params(self) -> dict[str, Any]:
-        sigma0 = self.sigma0
         return {
             "k_min": self.k_min,
             "eta": self.eta,
-            "sigma0": sigma0 if np.isscalar(sigma0) else list(np.asarray(sigma0, dtype=float)),
+            "sigma0": widths_param(self.sigma0),
             "initial_action_prob": self.initial_action_prob,
             "prior_count": self.prior_count,
             "covariance": self.covariance,

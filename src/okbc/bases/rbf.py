@@ -26,7 +26,7 @@ from okbc.bases.base import (
     fixed_adapt,
     fixed_grow,
 )
-from okbc.validation import check_in_range, check_int
+from okbc.validation import check_bool, check_in_range, check_int
 
 
 @njit(cache=True)
@@ -114,9 +114,7 @@ class RBF(FixedBasis):
         self.width = (
             None if width is None else check_in_range("width", width, 0.0, math.inf, low_open=True)
         )
-        if not isinstance(normalized, bool):
-            raise TypeError(f"normalized must be true or false, got {normalized!r}")
-        self.normalized = normalized
+        self.normalized = check_bool("normalized", normalized)
 
     def _allocate(self) -> None:
         count = self.n_centers**self.n_dims * self.n_actions

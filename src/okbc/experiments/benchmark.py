@@ -150,14 +150,19 @@ class Method:
     learner: str
     title: str
     settings: dict  # fixed
-    grid: dict  # two axes, every combination tried
+    # two axes, every combination tried; an axis whose values are dicts sets several settings
+    # at once (one knob that is a combination of settings)
+    grid: dict
     tasks: tuple[str, ...] | None = None  # None: every task
 
     def settings_grid(self) -> list[dict]:
-        return [
-            dict(zip(self.grid, values, strict=True))
-            for values in itertools.product(*self.grid.values())
-        ]
+        grid = []
+        for values in itertools.product(*self.grid.values()):
+            setting = {}
+            for key, value in zip(self.grid, values, strict=True):
+                setting.update(value if isinstance(value, dict) else {key: value})
+            grid.append(setting)
+        return grid
 
 
 SARSA, TRUE_ONLINE, LSPI = "sarsa_lambda", "true_online_sarsa_lambda", "online_lspi"
@@ -171,7 +176,18 @@ GRIDS = {
     "fourier": {"alpha": [0.0025, 0.005, 0.01, 0.02, 0.04], "order": [2, 3]},
     "tile_coding": {"alpha": [0.075, 0.15, 0.3, 0.6, 1.2], "n_tiles": [4, 8]},
     "rbf": {"alpha": [0.005, 0.01, 0.02, 0.05, 0.1], "n_centers": [3, 5]},
+    # okbc's own basis: its knob is which kernels, each with the levels it was designed with
+    # (docs/results/ONLINE_BASIS.md): raw Gaussians at three resolutions, new centres at 0
+    # (optimistic), or normalised ones at one, new centres at Q (continuous)
+    "state_clustering": {
+        "alpha": [0.0625, 0.125, 0.25, 0.5, 1.0],
+        "kernels": [{"normalized": False, "levels": 3}, {"normalized": True, "levels": 1}],
+    },
 }
+
+
+# Stated, not left to the defaults: units are keyed by the settings they were given.
+SC_SETTINGS = {"width": 0.05, "k_min": 0.5}
 
 
 def _lspi_grid(basis: str) -> dict:
@@ -252,7 +268,25 @@ METHODS = (
     Method(
         "rbf_lspi", "rbf", LSPI, "RBF, online LSPI", LSPI_FEATURES, _lspi_grid("rbf"), MOUNTAIN_CAR
     ),
+    Method(
+        "sc_true_online",
+        "state_clustering",
+        TRUE_ONLINE,
+        "state clustering (okbc's), true online SARSA(λ), α÷φᵀφ",
+        SC_SETTINGS,
+        GRIDS["state_clustering"],
+    ),
+    Method(
+        "sc_lspi",
+        "state_clustering",
+        LSPI,
+        "state clustering (okbc's), online LSPI",
+        {**SC_SETTINGS, **LSPI_FEATURES},
+        _lspi_grid("state_clustering"),
+        MOUNTAIN_CAR,
+    ),
 )
+NEW_BASIS = "state_clustering"
 NOT_RUN = (
     "online LSPI on Acrobot and Cart-Pole (its O(n²) per step: their Fourier O(3) has 768 "
     "features and RBF 5 per dimension 1,875, 2-60 ms per step) and with tile coding anywhere "
@@ -518,12 +552,19 @@ def grid_edges(grid: dict, setting: dict) -> list[str]:
     return [
         k
         for k, values in grid.items()
-        if len(values) >= 3 and setting[k] in (values[0], values[-1])
+        if len(values) >= 3 and k in setting and setting[k] in (values[0], values[-1])
     ]
 
 
 def _setting_text(setting: dict) -> str:
-    return ", ".join(f"{k} = {v}" for k, v in setting.items())
+    def text(value):
+        if isinstance(value, dict):
+            return "(" + _setting_text(value) + ")"
+        if isinstance(value, list):
+            return "[" + ", ".join(text(v) for v in value) + "]"
+        return str(value)
+
+    return ", ".join(f"{k} = {text(v)}" for k, v in setting.items())
 
 
 def _table(task: Task, rows: list[dict]) -> list[str]:
@@ -578,6 +619,121 @@ def clustering_standing(suite: Suite, rows_by_task: dict[str, list[dict]]) -> li
             )
         lines.append(line + ".")
     return lines
+
+
+# The issue's goal for okbc's own basis: beat the best Fourier and the best tile coding on these
+GOAL_TASKS = ("mountain_car", "acrobot", "cartpole_rlglue_reward")
+RIVALS = ("fourier", "tile_coding")
+
+
+def new_basis_verdicts(suite: Suite, results: dict, rows_by_task: dict) -> dict[str, Any]:
+    """okbc's state clustering (its best method per task) against the best Fourier and the best
+    tile coding, on the goal's tasks: the difference of per-run means with its interval and
+    permutation p (Holm over the whole family), and whether the two methods' own 95%
+    intervals are apart; and its first-50 mean on Sutton & Barto's protocol against 178."""
+    tasks = [t for t in suite.tasks if t.key in GOAL_TASKS]
+    pairs = []
+    for task in tasks:
+        rows = rows_by_task[task.key]
+        ours = next((r for r in rows if r["basis"] == NEW_BASIS), None)
+        if ours is None:
+            continue
+        for rival_basis in RIVALS:
+            rival = next((r for r in rows if r["basis"] == rival_basis), None)
+            if rival is not None:
+                pairs.append((task, ours, rival))
+    comparisons = [
+        compare(
+            results[t.key, ours["method"]].per_run_mean(),
+            results[t.key, rival["method"]].per_run_mean(),
+            t.higher_is_better,
+        )
+        for t, ours, rival in pairs
+    ]
+    adjusted = holm([c.p_value for c in comparisons])
+    records = []
+    for (task, ours, rival), c, p in zip(pairs, comparisons, adjusted, strict=True):
+        low, high = ours["auc_ci"]
+        rival_low, rival_high = rival["auc_ci"]
+        apart_better = low > rival_high if task.higher_is_better else high < rival_low
+        apart_worse = high < rival_low if task.higher_is_better else low > rival_high
+        # c.difference is ours minus the rival, in steps
+        ours_side, rival_side = (c.ci[0] > 0, c.ci[1] < 0)
+        if not task.higher_is_better:
+            ours_side, rival_side = rival_side, ours_side
+        better, worse = ours_side and p < ALPHA, rival_side and p < ALPHA
+        records.append(
+            {
+                "task": task.key,
+                "method": ours["method"],
+                "rival": rival["method"],
+                "rival_basis": rival["basis"],
+                "auc": [ours["auc_mean"], *ours["auc_ci"]],
+                "rival_auc": [rival["auc_mean"], *rival["auc_ci"]],
+                "difference": c.difference,  # ours minus the rival, in steps
+                "difference_ci": list(c.ci),
+                "p_holm": p,
+                "intervals_apart": bool(apart_better or apart_worse),
+                "verdict": (
+                    "beats it, intervals apart"
+                    if better and apart_better
+                    else "better, but the intervals overlap"
+                    if better
+                    else "worse"
+                    if worse
+                    else "not shown different"
+                ),
+            }
+        )
+    sb = next((r for r in rows_by_task.get("mountain_car_sb", []) if r["basis"] == NEW_BASIS), None)
+    sutton_barto = None
+    if sb is not None:
+        result = results["mountain_car_sb", sb["method"]]
+        first = min(50, result.steps.shape[1])
+        mean, ci = mean_interval(result.per_run_mean(first=first))
+        sutton_barto = {
+            "method": sb["method"],
+            "episodes": first,
+            "mean": mean,
+            "ci": list(ci),
+            "published": SUTTON_BARTO_FIRST_50,
+            "below_published": bool(ci[1] < SUTTON_BARTO_FIRST_50),
+        }
+    return {"comparisons": records, "sutton_barto": sutton_barto}
+
+
+def new_basis_section(suite: Suite, verdicts: dict) -> list[str]:
+    if not verdicts["comparisons"]:
+        return []
+    titles = {t.key: t.title for t in suite.tasks}
+    lines = [
+        "## Where okbc's state clustering stands\n",
+        "Its best method per task against the best Fourier and the best tile coding method "
+        f"(AUC, report seeds; {TEST_NAME}, Holm over these {len(verdicts['comparisons'])} "
+        "comparisons). *Beats it* needs the difference's interval to exclude 0, the "
+        "adjusted p < 0.05, and the two methods' own intervals apart.\n",
+        "| task | state clustering | rival | rival's AUC | difference [95% CI] | Holm p "
+        "| verdict |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in verdicts["comparisons"]:
+        low, high = r["difference_ci"]
+        lines.append(
+            f"| {titles[r['task']]} | {interval_text(r['auc'][0], r['auc'][1:])} | "
+            f"{suite.method(r['rival']).title} | "
+            f"{interval_text(r['rival_auc'][0], r['rival_auc'][1:])} | "
+            f"{r['difference']:+,.0f} [{low:+,.0f}, {high:+,.0f}] | {r['p_holm']:.2g} | "
+            f"{r['verdict']} |"
+        )
+    sb = verdicts["sutton_barto"]
+    if sb is not None:
+        where = "below it" if sb["below_published"] else "not below it"
+        lines.append(
+            f"\nOn Sutton & Barto's protocol, its mean over the first {sb['episodes']} episodes "
+            f"is {interval_text(sb['mean'], sb['ci'])}, against their Fig. 12.10's best of "
+            f"about {sb['published']:.0f}: {where} (the interval's upper end decides)."
+        )
+    return [*lines, ""]
 
 
 def sutton_barto_record(suite: Suite, results: dict) -> dict | None:
@@ -687,7 +843,9 @@ def write_report(
     ]
     for task in suite.tasks:
         lines += _table(task, rows_by_task[task.key])
+    verdicts = new_basis_verdicts(suite, results, rows_by_task)
     lines += [
+        *new_basis_section(suite, verdicts),
         "## Where kernel clustering stands\n",
         *clustering_standing(suite, rows_by_task),
         "",
@@ -701,6 +859,7 @@ def write_report(
         "test": TEST_NAME,
         "rows": [r for rows in rows_by_task.values() for r in rows],
         "sutton_barto_check": check,
+        "new_basis": verdicts,
         "not_run": NOT_RUN,
     }
     atomic_write_text(report_dir / "BENCHMARK.json", json.dumps(data, indent=2) + "\n")

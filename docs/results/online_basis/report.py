@@ -1,0 +1,205 @@
+"""Write docs/results/ONLINE_BASIS.md and its figures: okbc's state clustering, its ablation on
+tuning seeds, and its rows in the benchmark (read from the benchmark's folder and
+BENCHMARK.json, through the benchmark's own machinery).
+
+    make benchmark                      # results/benchmark-full and docs/results/BENCHMARK.*
+    okbc sweep docs/results/online_basis/mountain_car.toml --out results/ablation-mountain_car
+    okbc sweep docs/results/online_basis/acrobot.toml --out results/ablation-acrobot
+    okbc sweep docs/results/online_basis/cartpole_rlglue_reward.toml \\
+        --out results/ablation-cartpole_rlglue_reward
+    python docs/results/online_basis/report.py
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from okbc import figures
+from okbc.experiments import benchmark as B
+from okbc.experiments.config import Experiment
+from okbc.experiments.statistics import TEST_NAME, compare, holm, interval_text, mean_interval
+from okbc.experiments.sweep import load_sweep_folder
+
+ROOT = Path(__file__).resolve().parents[3]
+DOCS = ROOT / "docs" / "results"
+BENCHMARK_FOLDER = ROOT / "results" / "benchmark-full"
+ABLATION_TASKS = ("mountain_car", "acrobot", "cartpole_rlglue_reward")
+DESIGN_TEXT = Path(__file__).with_name("design.md")
+
+
+def ablation(task: B.Task) -> tuple[list[str], list[dict]]:
+    """The table of one task's ablation sweep: each point against the design (first point)."""
+    sweep, rows = load_sweep_folder(ROOT / "results" / f"ablation-{task.key}")
+    points = []
+    for setting in sweep.settings():
+        runs = [r for r in rows if all(r[k] == v for k, v in setting.items())]
+        points.append((setting, runs))
+    design_setting, design_runs = points[0]
+    design = np.array([r["mean_steps"] for r in design_runs])
+    others = points[1:]
+    comparisons = [
+        compare(np.array([r["mean_steps"] for r in runs]), design, task.higher_is_better)
+        for _, runs in others
+    ]
+    adjusted = holm([c.p_value for c in comparisons])
+    fixed = {k: v for k, v in sweep.base.get("settings", {}).items() if k not in ("max_steps",)}
+    lines = [
+        f"### {task.title}\n",
+        f"Design: {B._setting_text({**fixed, **design_setting})}; {len(design_runs)} tuning "
+        f"runs per row; {sweep.base['episodes']} episodes; {TEST_NAME}, Holm over the "
+        f"{len(others)} changes.\n",
+        "| change | all episodes (AUC) | last 10 | diverged | centres × actions | vs design "
+        "[95% CI], Holm p |",
+        "|---|---|---|---|---|---|",
+    ]
+    records = []
+    for (setting, runs), c, p in zip(
+        [(design_setting, design_runs), *others],
+        [None, *comparisons],
+        [None, *adjusted],
+        strict=True,
+    ):
+        auc = np.array([r["mean_steps"] for r in runs])
+        final = np.array([r["final_steps"] for r in runs])
+        change = {k: v for k, v in setting.items() if design_setting.get(k) != v}
+        label = "the design" if c is None else B._setting_text(change)
+        versus = (
+            "—"
+            if c is None
+            else (f"{c.difference:+,.0f} [{c.ci[0]:+,.0f}, {c.ci[1]:+,.0f}], {p:.2g}")
+        )
+        size = np.nanmean([r["basis_size"] for r in runs])
+        diverged = sum(r["diverged"] for r in runs)
+        lines.append(
+            f"| {label} | {interval_text(*mean_interval(auc))} | "
+            f"{interval_text(*mean_interval(final))} | {diverged}/{len(runs)} | {size:,.0f} | "
+            f"{versus} |"
+        )
+        records.append({"change": change, "auc": float(auc.mean()), "p_holm": p})
+    return [*lines, ""], records
+
+
+def benchmark_rows(data: dict, task_key: str) -> list[dict]:
+    """The best state clustering, Fourier and tile coding rows of a task, best first."""
+    rows = [r for r in data["rows"] if r["task"] == task_key]
+    picked = []
+    for basis in (B.NEW_BASIS, "fourier", "tile_coding"):
+        row = next((r for r in rows if r["basis"] == basis), None)
+        if row is not None:
+            picked.append(row)
+    return sorted(picked, key=lambda r: r["rank"])
+
+
+def curves(data: dict, suite: B.Suite) -> None:
+    results = []
+    for task in suite.tasks:
+        if task.key == "cartpole":
+            continue
+        for row in benchmark_rows(data, task.key):
+            exp = Experiment.from_dict(row["experiment"])
+            results.append(B.results_of(exp, BENCHMARK_FOLDER))
+    figures.learning_curves(
+        results,
+        DOCS / "figures" / "online_basis_curves",
+        window=5,
+        title="State clustering against the best Fourier and tile coding (report seeds)",
+    )
+
+
+def cluster_picture(data: dict) -> str:
+    """Learn report run 0 of the Mountain Car row again and draw its centres."""
+    row = benchmark_rows(data, "mountain_car")
+    row = next(r for r in row if r["basis"] == B.NEW_BASIS)
+    exp = Experiment.from_dict(row["experiment"])
+    agent = exp.build(0)
+    steps = agent.learn(episodes=exp.episodes)["steps"]
+    expected = B.results_of(exp, BENCHMARK_FOLDER).steps[0]
+    if not np.array_equal(steps, expected):
+        raise RuntimeError("the relearned run differs from the benchmark's: is the code the same?")
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "agent.npz"
+        agent.save(path)
+        figures.mountain_car_clusters(path, DOCS / "figures" / "online_basis_mountain_car")
+    return f"{agent.basis.n_centres} centres after {exp.episodes} episodes (report run 0)"
+
+
+def verdict_lines(data: dict, suite: B.Suite) -> list[str]:
+    """A plain verdict per goal, then the benchmark's own comparison table."""
+    verdicts = data["new_basis"]
+    lines = []
+    for task_key in B.GOAL_TASKS:
+        mine = [v for v in verdicts["comparisons"] if v["task"] == task_key]
+        met = len(mine) == 2 and all(v["verdict"].startswith("beats") for v in mine)
+        against = "; ".join(
+            f"{v['rival_basis'].replace('_', ' ')}: {v['verdict']} ({v['difference']:+,.0f} "
+            f"steps [{v['difference_ci'][0]:+,.0f}, {v['difference_ci'][1]:+,.0f}])"
+            for v in mine
+        )
+        lines.append(
+            f"- **{suite.task(task_key).title}: goal {'met' if met else 'not met'}.** {against}."
+        )
+    sb = verdicts["sutton_barto"]
+    if sb is not None:
+        met = "met" if sb["below_published"] else "not met"
+        lines.append(
+            f"- **Sutton & Barto's Mountain Car, below 178 over the first 50 episodes: goal "
+            f"{met}.** {interval_text(sb['mean'], sb['ci'])}."
+        )
+    return [*lines, "", *B.new_basis_section(suite, verdicts)[1:]]
+
+
+def main() -> int:
+    data = json.loads((DOCS / "BENCHMARK.json").read_text())
+    suite = B.Suite(B.FULL)
+    lines = [
+        "# okbc's online basis: state clustering\n",
+        f"Written by `docs/results/online_basis/report.py` from `BENCHMARK.json` (revision "
+        f"`{data['source_revision']}`) and the ablation sweeps in this folder. {TEST_NAME}.\n",
+        "## Verdict per task (report seeds, the benchmark's protocol)\n",
+        *verdict_lines(data, suite),
+        "",
+        DESIGN_TEXT.read_text(),
+        "## The ablation (tuning seeds)\n",
+        "One ingredient changed at a time from the design the benchmark's tuning chose on each "
+        "task, on the benchmark's five tuning runs (seeds spawned from 1000, never reported); "
+        "five runs detect only large effects, so *not shown different* is not *no effect*.\n",
+    ]
+    for key in ABLATION_TASKS:
+        table, _ = ablation(suite.task(key))
+        lines += table
+    lines += [
+        "## In the benchmark (report seeds)\n",
+        "The best state clustering, Fourier and tile coding rows of every task, from "
+        "`BENCHMARK.json` (every method's row, and the protocol, are in `BENCHMARK.md`).\n",
+        "| task | rank | method | AUC | last 10 | diverged | chosen |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for task in suite.tasks:
+        for r in benchmark_rows(data, task.key):
+            lines.append(
+                f"| {task.title} | {r['rank']} | {r['title']} | "
+                f"{interval_text(r['auc_mean'], r['auc_ci'])} | "
+                f"{interval_text(r['final_mean'], r['final_ci'])} | "
+                f"{r['n_diverged']}/{r['n_runs']} | {B._setting_text(r['chosen'])} |"
+            )
+    curves(data, suite)
+    picture = cluster_picture(data)
+    lines += [
+        "",
+        "![learning curves](figures/online_basis_curves.png)\n",
+        f"Mountain Car, the chosen design: {picture}; greedy policy behind, 1-σ ellipses, one "
+        "grey per width.\n",
+        "![centres](figures/online_basis_mountain_car.png)\n",
+    ]
+    (DOCS / "ONLINE_BASIS.md").write_text("\n".join(lines) + "\n")
+    print(DOCS / "ONLINE_BASIS.md")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

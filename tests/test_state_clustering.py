@@ -191,3 +191,21 @@ def test_it_learns_mountain_car(learner):
     steps = agent.learn(episodes=30)["steps"]
     assert steps[0] > steps[-10:].mean()
     assert steps[-10:].mean() < 250
+
+
+def test_the_defaults_are_the_benchmarks_choice_on_mountain_car():
+    """The committed benchmark chose these on Mountain Car's tuning seeds (the other tasks chose
+    the normalised regime, documented in docs/results/ONLINE_BASIS.md)."""
+    import json
+    from pathlib import Path
+
+    from okbc.experiments.benchmark import SC_SETTINGS
+
+    path = Path(__file__).resolve().parents[1] / "docs" / "results" / "BENCHMARK.json"
+    rows = json.loads(path.read_text())["rows"]
+    row = next(r for r in rows if r["task"] == "mountain_car" and r["method"] == "sc_true_online")
+    defaults = StateClustering().get_params()
+    chosen = {**SC_SETTINGS, **row["chosen"]}
+    assert chosen.pop("alpha") == StateClustering.default_alpha
+    assert all(defaults[k] == v for k, v in chosen.items()), (chosen, defaults)
+    assert StateClustering.default_normalize_alpha

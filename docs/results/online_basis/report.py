@@ -35,10 +35,11 @@ DESIGN_TEXT = Path(__file__).with_name("design.md")
 def ablation(task: B.Task) -> tuple[list[str], list[dict]]:
     """The table of one task's ablation sweep: each point against the design (first point)."""
     sweep, rows = load_sweep_folder(ROOT / "results" / f"ablation-{task.key}")
-    points = []
-    for setting in sweep.settings():
-        runs = [r for r in rows if all(r[k] == v for k, v in setting.items())]
-        points.append((setting, runs))
+    # unit_scores lists the units in the sweep's order: each setting's seeds together
+    points = [
+        (setting, rows[i * sweep.seeds : (i + 1) * sweep.seeds])
+        for i, setting in enumerate(sweep.settings())
+    ]
     design_setting, design_runs = points[0]
     design = np.array([r["mean_steps"] for r in design_runs])
     others = points[1:]
@@ -143,12 +144,12 @@ def verdict_lines(data: dict, suite: B.Suite) -> list[str]:
         lines.append(
             f"- **{suite.task(task_key).title}: goal {'met' if met else 'not met'}.** {against}."
         )
-    sb = verdicts["sutton_barto"]
-    if sb is not None:
+    for sb in verdicts["sutton_barto"]:
         met = "met" if sb["below_published"] else "not met"
         lines.append(
-            f"- **Sutton & Barto's Mountain Car, below 178 over the first 50 episodes: goal "
-            f"{met}.** {interval_text(sb['mean'], sb['ci'])}."
+            f"- **Sutton & Barto's Mountain Car, below about 178 over the first 50 episodes, "
+            f"{suite.method(sb['method']).title}: goal {met}.** "
+            f"{interval_text(sb['mean'], sb['ci'])}."
         )
     return [*lines, "", *B.new_basis_section(suite, verdicts)[1:]]
 

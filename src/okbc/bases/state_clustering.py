@@ -206,7 +206,7 @@ class StateClustering(Basis):
     def __init__(
         self,
         width: float | list[float] = 0.05,
-        levels: int = 1,
+        levels: int = 3,
         k_min: float = 0.5,
         eta: float = 0.0,
         normalized: bool = False,

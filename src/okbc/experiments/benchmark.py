@@ -685,20 +685,23 @@ def new_basis_verdicts(suite: Suite, results: dict, rows_by_task: dict) -> dict[
                 ),
             }
         )
-    sb = next((r for r in rows_by_task.get("mountain_car_sb", []) if r["basis"] == NEW_BASIS), None)
-    sutton_barto = None
-    if sb is not None:
-        result = results["mountain_car_sb", sb["method"]]
+    sutton_barto = []  # every learner of the basis: which one to believe is not chosen here
+    for row in rows_by_task.get("mountain_car_sb", []):
+        if row["basis"] != NEW_BASIS:
+            continue
+        result = results["mountain_car_sb", row["method"]]
         first = min(50, result.steps.shape[1])
         mean, ci = mean_interval(result.per_run_mean(first=first))
-        sutton_barto = {
-            "method": sb["method"],
-            "episodes": first,
-            "mean": mean,
-            "ci": list(ci),
-            "published": SUTTON_BARTO_FIRST_50,
-            "below_published": bool(ci[1] < SUTTON_BARTO_FIRST_50),
-        }
+        sutton_barto.append(
+            {
+                "method": row["method"],
+                "episodes": first,
+                "mean": mean,
+                "ci": list(ci),
+                "published": SUTTON_BARTO_FIRST_50,
+                "below_published": bool(ci[1] < SUTTON_BARTO_FIRST_50),
+            }
+        )
     return {"comparisons": records, "sutton_barto": sutton_barto}
 
 
@@ -725,13 +728,14 @@ def new_basis_section(suite: Suite, verdicts: dict) -> list[str]:
             f"{r['difference']:+,.0f} [{low:+,.0f}, {high:+,.0f}] | {r['p_holm']:.2g} | "
             f"{r['verdict']} |"
         )
-    sb = verdicts["sutton_barto"]
-    if sb is not None:
+    for sb in verdicts["sutton_barto"]:
         where = "below it" if sb["below_published"] else "not below it"
+        title = suite.method(sb["method"]).title
         lines.append(
-            f"\nOn Sutton & Barto's protocol, its mean over the first {sb['episodes']} episodes "
-            f"is {interval_text(sb['mean'], sb['ci'])}, against their Fig. 12.10's best of "
-            f"about {sb['published']:.0f}: {where} (the interval's upper end decides)."
+            f"\n{title[0].upper() + title[1:]}, on Sutton & Barto's protocol: mean over the "
+            f"first {sb['episodes']} episodes {interval_text(sb['mean'], sb['ci'])}, against "
+            f"their Fig. 12.10's best of about {sb['published']:.0f}: {where} (the interval's "
+            "upper end decides)."
         )
     return [*lines, ""]
 

@@ -78,6 +78,13 @@ def test_with_eta_the_winner_moves_towards_the_state_by_eta_times_its_kernel():
         np.testing.assert_allclose(basis.centres[0], [0.5 + eta * k * 0.05, 0.5], rtol=1e-14)
 
 
+def test_normalized_features_all_change_when_a_centre_moves():
+    basis = bound(width=0.1, levels=1, normalized=True, eta=0.2)
+    for s in ([0.2, 0.2], [0.8, 0.8], [0.5, 0.2]):
+        visit(basis, s)
+    assert visit(basis, [0.22, 0.2]) == (0, basis.n_features)  # centre 0 moved
+
+
 def test_normalized_features_sum_to_one_and_all_change_when_a_centre_appears():
     basis = bound(width=0.1, levels=1, normalized=True)
     visit(basis, [0.2, 0.2])

@@ -142,7 +142,9 @@ def adapt(state, n, s, a, phi_s, td_error):
         last = n_new
     if last <= first:
         return n_new, 0, 0
-    return n_new, 0 if c.normalized else first, last
+    if c.normalized:  # the normaliser changed: every feature did
+        return n_new, 0, n_new
+    return n_new, first, last
 
 
 @njit(cache=True)

@@ -12,6 +12,8 @@
    with ``cc -O3 -march=native`` when a compiler is present), the same workload and settings:
    ns per step per cluster and the ratio, at about 375 clusters (sigma0 = 0.05) and 9,000
    (sigma0 = 0.01).
+5. Start-up: for every okbc task x basis x learner, a new process's first episode (agent
+   built, one episode learned), with numba's disk cache empty and then warm.
 
     python benchmarks/agents.py [--episodes N]
 """
@@ -19,8 +21,11 @@
 from __future__ import annotations
 
 import argparse
+import itertools
+import os
 import shutil
 import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -206,6 +211,51 @@ def against_c(episodes: int = 100) -> None:
           "per-cluster costs compare where the counts are close)")  # fmt: skip
 
 
+FIRST_EPISODE = """
+import sys, time
+t0 = time.perf_counter()
+import gymnasium as gym
+import okbc
+from okbc.agents import LEARNERS
+from okbc.bases import BASES
+from okbc.envs import CartPole
+task, basis, learner = sys.argv[1:]
+bounds = {"state_bounds": CartPole.state_bounds} if "CartPole" in task else {}
+small = {"tile_coding": {"memory_size": 4096}} if "MountainCar" not in task else {}
+t1 = time.perf_counter()
+made = BASES[basis](**bounds, **small.get(basis, {}))
+agent = LEARNERS[learner](gym.make(task, max_steps=2000), made, seed=0)
+agent.learn(episodes=1)
+print(t1 - t0, time.perf_counter() - t1)
+"""
+
+
+def start_up() -> None:
+    print("\nStart-up in a new process: import, then building the agent and its first episode")
+    print(f"{'task':<28}{'basis':<19}{'learner':<26}{'cold s':>8}{'warm s':>8}{'import s':>9}")
+    tasks = ("okbc/MountainCar-RLGlue-v0", "okbc/Acrobot-RLGlue-v0", "okbc/CartPole-RLGlue-v0")
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        for task, basis, learner in itertools.product(tasks, BASES, LEARNERS):
+            times = []
+            for _ in ("cold", "warm"):
+                done = subprocess.run(
+                    [sys.executable, "-c", FIRST_EPISODE, task, basis, learner],
+                    env=env, capture_output=True, text=True,
+                )  # fmt: skip
+                if done.returncode:
+                    times = None  # e.g. a basis over online LSPI's max_features
+                    break
+                times.append([float(x) for x in done.stdout.split()])
+            if times is None:
+                print(f"{task:<28}{basis:<19}{learner:<26}{'refused':>8}")
+                continue
+            (_, cold), (imported, warm) = times
+            print(f"{task:<28}{basis:<19}{learner:<26}{cold:>8.2f}{warm:>8.2f}{imported:>9.2f}")
+    print("  (cold: an empty cache for the first row, later rows reuse the kernels they share; "
+          "warm: everything loaded from the disk cache)")  # fmt: skip
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=5)
@@ -214,6 +264,7 @@ def main() -> None:
     learner_rates(args.episodes)
     cost_per_step()
     against_c()
+    start_up()
 
 
 if __name__ == "__main__":

@@ -149,7 +149,8 @@ def mountain_car_clusters(agent_path: Path, base: Path, resolution: int = 160) -
             )
         count = f"{len(centres)} clusters"
     elif hasattr(basis, "centres"):  # state clustering: centres serve every action
-        shades = {w: 0.25 + 0.5 * i for i, w in enumerate(np.unique(basis.widths[:, 0]))}
+        levels = np.unique(basis.widths[:, 0])
+        shades = dict(zip(levels, np.linspace(0.1, 0.6, len(levels)), strict=True))
         for (x, v), (sx, sv) in zip(basis.centres, basis.widths, strict=True):
             ax.add_patch(Ellipse((x, v), 2 * sx, 2 * sv, fill=False, lw=0.6, color=str(shades[sx])))
         count = f"{len(basis.centres)} centres, {len(shades)} widths"

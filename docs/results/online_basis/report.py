@@ -30,6 +30,7 @@ DOCS = ROOT / "docs" / "results"
 BENCHMARK_FOLDER = ROOT / "results" / "benchmark-full"
 ABLATION_TASKS = ("mountain_car", "acrobot", "cartpole_rlglue_reward")
 DESIGN_TEXT = Path(__file__).with_name("design.md")
+RIVAL_NAMES = {"fourier": "Fourier", "tile_coding": "tile coding"}
 
 
 def ablation(task: B.Task) -> tuple[list[str], list[dict]]:
@@ -137,12 +138,14 @@ def verdict_lines(data: dict, suite: B.Suite) -> list[str]:
         mine = [v for v in verdicts["comparisons"] if v["task"] == task_key]
         met = len(mine) == 2 and all(v["verdict"].startswith("beats") for v in mine)
         against = "; ".join(
-            f"{v['rival_basis'].replace('_', ' ')}: {v['verdict']} ({v['difference']:+,.0f} "
-            f"steps [{v['difference_ci'][0]:+,.0f}, {v['difference_ci'][1]:+,.0f}])"
+            f"against the best {RIVAL_NAMES[v['rival_basis']]} method "
+            f"({suite.method(v['rival']).title}): {v['verdict']}, {v['difference']:+,.0f} steps "
+            f"[{v['difference_ci'][0]:+,.0f}, {v['difference_ci'][1]:+,.0f}]"
             for v in mine
         )
         lines.append(
-            f"- **{suite.task(task_key).title}: goal {'met' if met else 'not met'}.** {against}."
+            f"- **{suite.task(task_key).title}: goal {'met' if met else 'not met'}.** "
+            f"{against[0].upper() + against[1:]}."
         )
     for sb in verdicts["sutton_barto"]:
         met = "met" if sb["below_published"] else "not met"
@@ -160,7 +163,9 @@ def main() -> int:
     lines = [
         "# okbc's online basis: state clustering\n",
         f"Written by `docs/results/online_basis/report.py` from `BENCHMARK.json` (revision "
-        f"`{data['source_revision']}`) and the ablation sweeps in this folder. {TEST_NAME}.\n",
+        f"`{data['source_revision']}`) and the ablation sweeps in `docs/results/online_basis/`. "
+        f"Statistics: {TEST_NAME}. Development and tuning used tuning seeds only; the report "
+        "seeds were run once, by the benchmark, with the design and its grid frozen.\n",
         "## Verdict per task (report seeds, the benchmark's protocol)\n",
         *verdict_lines(data, suite),
         "",

@@ -30,14 +30,17 @@ argument costs microseconds of dispatch per call). ``phi`` arrays have shape
 from __future__ import annotations
 
 import functools
+import hashlib
 import math
 import types
+from pathlib import Path
 from types import SimpleNamespace
 from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit
 
+import okbc
 from okbc._rng import integer, uniform
 from okbc.bases.base import BasisKernels, grow_rows, scale_state
 
@@ -373,16 +376,36 @@ _TEMPLATES = (visit, begin_episode, transition, make_room, run_episode)
 def specialize(basis: BasisKernels, learner: LearnerKernels, task=None) -> SimpleNamespace:
     """The templates compiled for one basis's and one learner's kernels and, for
     ``.run_episode``, one task's ``(step, observe)``: ``.begin_episode``, ``.transition``,
-    ``.make_room``, ``.run_episode`` (each compiled on its first call, once per process)."""
+    ``.make_room``, ``.run_episode`` (each compiled on its first call, then cached on disk).
+
+    numba's disk cache tells functions apart by name and signature, and a specialised copy
+    has its template's signature: each copy is named after the kernels it binds and okbc's
+    source, so that two specialisations never share a cache entry and a change anywhere in
+    okbc (numba only watches the copy's own file) compiles them afresh.
+    """
     namespace = dict(globals())
-    namespace.update(
+    bound = dict(
         features=basis.features, refresh=basis.refresh, adapt=basis.adapt, basis_grow=basis.grow
     )
-    namespace.update({f"learner_{name}": kernel for name, kernel in learner._asdict().items()})
+    bound.update({f"learner_{name}": kernel for name, kernel in learner._asdict().items()})
     if task is not None:
-        namespace.update(task_step=task[0], task_observe=task[1])
+        bound.update(task_step=task[0], task_observe=task[1])
+    namespace.update(bound)
+    names = sorted(f"{k}={v.py_func.__module__}.{v.py_func.__qualname__}" for k, v in bound.items())
+    key = hashlib.sha256("\n".join([_source_digest(), *names]).encode()).hexdigest()[:16]
     for template in _TEMPLATES:
         copy = types.FunctionType(template.__code__, namespace, template.__name__)
+        copy.__qualname__ = f"{template.__name__}_{key}"
         # Inlined into run_episode: a call that passes arrays costs reference counting per array.
-        namespace[template.__name__] = njit(inline="always")(copy)
+        namespace[template.__name__] = njit(inline="always", cache=True)(copy)
     return SimpleNamespace(**{t.__name__: namespace[t.__name__] for t in _TEMPLATES})
+
+
+@functools.cache
+def _source_digest() -> str:
+    """SHA-256 of every module of the okbc package, as installed."""
+    digest = hashlib.sha256()
+    for path in sorted(Path(okbc.__file__).parent.rglob("*.py")):
+        digest.update(path.relative_to(Path(okbc.__file__).parent).as_posix().encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()

@@ -1,0 +1,46 @@
+"""The specialised episode kernels are cached on disk, one entry per specialisation: two tasks
+whose kernels have identical numba signatures load their own code in a new process."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+SCRIPT = """
+import json
+import gymnasium as gym
+import okbc
+from okbc.agents import SarsaLambda
+from okbc.bases import Fourier
+
+steps = {}
+# Mountain Car's and Acrobot's states are both 1-d float64 arrays: the same signatures.
+for env_id in ("okbc/MountainCar-RLGlue-v0", "okbc/Acrobot-RLGlue-v0"):
+    for path in ("compiled", "generic"):
+        env = gym.make(env_id, max_steps=500)
+        agent = SarsaLambda(env, Fourier(order=2), seed=4, path=path, epsilon=0.05)
+        records = agent.learn(episodes=2)
+        steps[env_id + " " + path] = [*records["steps"], *records["mean_abs_td_error"]]
+print(json.dumps(steps, default=float))
+"""
+
+
+def test_each_specialisation_has_its_own_cache_entry_and_a_new_process_loads_it(tmp_path):
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+    runs = []
+    for _ in range(2):  # the first compiles and writes the cache, the second reads it
+        done = subprocess.run(
+            [sys.executable, "-c", SCRIPT], env=env, capture_output=True, text=True, timeout=600
+        )
+        assert done.returncode == 0, done.stderr
+        runs.append(json.loads(done.stdout))
+    assert runs[0] == runs[1]
+    for task in ("okbc/MountainCar-RLGlue-v0", "okbc/Acrobot-RLGlue-v0"):
+        assert runs[1][f"{task} compiled"] == runs[1][f"{task} generic"]
+    assert (
+        runs[1]["okbc/MountainCar-RLGlue-v0 compiled"] != runs[1]["okbc/Acrobot-RLGlue-v0 compiled"]
+    )
+    indexes = {p.name.split("-")[0] for p in tmp_path.rglob("*run_episode_*.nbi")}
+    assert len(indexes) == 2  # one per task: never shared

@@ -78,6 +78,7 @@ def test_cli_run_writes_config_records_and_agents(tmp_path, capsys):
         "lam": 0.9,
         "epsilon": 0.0,
         "traces": "accumulating",
+        "normalize_alpha": False,  # KernelClustering's preference
     }
     assert resolved["task"]["max_steps"] == 300 and resolved["task"]["random_start"] is False
     episodes = rows(out / "episodes.csv")

@@ -117,8 +117,9 @@ def test_growth_into_doubling_capacity_changes_no_number(learner, basis):
     n = small.basis.n_features
     assert n > 64
     first = LEARNERS[learner](make_env(env_id), BASES[basis](initial_capacity=1)).basis.capacity
-    doublings = int(np.ceil(np.log2(n / first)))
-    assert small.w.shape[0] == small.basis.capacity == first * 2**doublings
+    doublings = int(np.ceil(np.log2(n / first)))  # stopping at a learner's limit
+    expected = min(first * 2**doublings, small.basis.max_features)
+    assert small.w.shape[0] == small.basis.capacity == expected
     for name, array in small.arrays.items():
         assert array.ndim == 0 or array.shape[0] in (1, small.w.shape[0]), name
     assert_same_agent(small, large)

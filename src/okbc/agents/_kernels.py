@@ -106,20 +106,19 @@ def make_settings(fields: tuple, **values) -> np.ndarray:
 
 
 @njit(cache=True)
-def q_values(phi, n, w, q):
-    """Q(s, a) = phi(s, a)^T w for every action (Eq. 5)."""
-    q[:] = 0.0
-    for f in range(n):
-        for a in range(q.shape[0]):
-            q[a] += phi[f, a] * w[f]
-
-
-@njit(cache=True)
 def q_value(phi, n, w, a):
     total = 0.0
     for f in range(n):
         total += phi[f, a] * w[f]
     return total
+
+
+@njit(cache=True)
+def q_values(phi, n, w, q):
+    """Q(s, a) = phi(s, a)^T w for every action (Eq. 5): each sum in a register (accumulating
+    in ``q`` goes through memory at every term), in the same order as ever."""
+    for a in range(q.shape[0]):
+        q[a] = q_value(phi, n, w, a)
 
 
 @njit(cache=True)

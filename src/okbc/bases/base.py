@@ -29,6 +29,9 @@ from numba import njit
 # The most features a basis may have: a learner keeps several float64 arrays of this length
 # (weights, traces, step sizes, features per action), so 4M features already take ~300 MB.
 MAX_FEATURES = 1 << 22
+# exp(-x) is exactly 0.0 in double precision for every x above this (the smallest subnormal is
+# exp(-745.13...)): a Gaussian kernel may skip exp there and change no bit.
+EXP_IS_ZERO = 746.0
 
 
 def check_feature_count(basis: str, count: int, hint: str) -> None:

@@ -33,6 +33,7 @@ import numpy as np
 from numba import njit
 
 from okbc.bases.base import (
+    EXP_IS_ZERO,
     MAX_FEATURES,
     Basis,
     BasisKernels,
@@ -89,6 +90,8 @@ def state_kernel(s, mu, variance, j):
     for d in range(s.shape[0]):
         diff = s[d] - mu[j, d]
         q += diff * diff / variance[j, d]
+    if q > 2.0 * EXP_IS_ZERO:
+        return 0.0  # what exp returns there, without its slow path
     return math.exp(-0.5 * q)
 
 

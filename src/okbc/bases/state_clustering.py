@@ -35,6 +35,7 @@ import numpy as np
 from numba import njit
 
 from okbc.bases.base import (
+    EXP_IS_ZERO,
     MAX_FEATURES,
     Basis,
     BasisKernels,
@@ -72,6 +73,8 @@ def kernel(state, s, j):
     for d in range(s.shape[0]):
         diff = s[d] - centres[j, d]
         q += diff * diff * inverse_two_variance[level, d]
+    if q > EXP_IS_ZERO:
+        return 0.0  # what exp returns there, without its slow path
     return math.exp(-q)
 
 

@@ -64,9 +64,14 @@ class ClusterState(NamedTuple):
     variance: np.ndarray  # diagonal covariances, (capacity, n_dims)
     counts: np.ndarray  # n_{j,m}, (capacity, n_actions)
     totals: np.ndarray  # nu_j = sum_m n_{j,m}, (capacity,)
+    # p_{j,m} = n_{j,m} / nu_j, the same division done once where the counts change rather
+    # than at every read; rebuilt from the counts, never saved
+    probabilities: np.ndarray  # (capacity, n_actions)
 
 
-CONSTANTS, INITIAL_VARIANCE, MU, VARIANCE, COUNTS, TOTALS = range(len(ClusterState._fields))
+CONSTANTS, INITIAL_VARIANCE, MU, VARIANCE, COUNTS, TOTALS, PROBABILITIES = range(
+    len(ClusterState._fields)
+)
 LEARNED = ("mu", "variance", "counts", "totals")  # what save() stores; the rest is rebuilt
 
 # The kernels' constants, a one-element structured array (fast to pass from Python to numba).
@@ -102,11 +107,11 @@ def basis_functions(state, first, last, s, phi):
     One loop here rather than a helper per cluster: a call that takes arrays costs reference
     counting, several times the kernel itself.
     """
-    mu, variance, counts, totals = state[MU], state[VARIANCE], state[COUNTS], state[TOTALS]
+    mu, variance, probabilities = state[MU], state[VARIANCE], state[PROBABILITIES]
     for j in range(first, last):
         k_s = state_kernel(s, mu, variance, j)
         for a in range(phi.shape[1]):
-            phi[j, a] = k_s * (counts[j, a] / totals[j])
+            phi[j, a] = k_s * probabilities[j, a]
 
 
 @njit(cache=True)
@@ -129,6 +134,14 @@ def create_cluster(state, k, s, a):
     counts[k] = c.other_count
     counts[k, a] = c.created_count
     totals[k] = counts[k].sum()
+    update_probabilities(state, k)
+
+
+@njit(cache=True)
+def update_probabilities(state, j):
+    counts, totals, probabilities = state[COUNTS], state[TOTALS], state[PROBABILITIES]
+    for a in range(counts.shape[1]):
+        probabilities[j, a] = counts[j, a] / totals[j]
 
 
 @njit(cache=True)
@@ -147,6 +160,7 @@ def adapt_winner(state, j, s, a, kernel_value):
         variance[j, d] = max(variance[j, d], MIN_VARIANCE)
     counts[j, a] += 1.0  # Eq. 15
     totals[j] += 1.0
+    update_probabilities(state, j)
 
 
 @njit(cache=True)
@@ -174,6 +188,7 @@ def grow(state, capacity):
         grow_rows(state[VARIANCE], capacity, 1.0),
         grow_rows(state[COUNTS], capacity, 1.0),
         grow_rows(state[TOTALS], capacity, 1.0),
+        grow_rows(state[PROBABILITIES], capacity, 1.0),
     )
 
 
@@ -288,6 +303,7 @@ class KernelClustering(Basis):
                 variance=np.ones((cap, d)),
                 counts=np.ones((cap, m)),
                 totals=np.ones(cap),
+                probabilities=np.ones((cap, m)),
             )
         )
         self.n_features = 0
@@ -406,5 +422,7 @@ class KernelClustering(Basis):
         ):
             raise ValueError("KernelClustering totals must be positive sums of the counts")
         learned = {k: np.ascontiguousarray(arrays[k]) for k in LEARNED}
-        self.state = tuple(self.named_state._replace(**learned))
+        probabilities = np.ones_like(learned["counts"])
+        probabilities[:n] = learned["counts"][:n] / learned["totals"][:n, None]
+        self.state = tuple(self.named_state._replace(**learned, probabilities=probabilities))
         self.n_features = int(n)

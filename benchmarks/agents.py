@@ -6,12 +6,13 @@
    (b) okbc's generic path over Gymnasium's own environment,
    (c) ``plain_sarsa.py``: the algorithm written with per-step Python and numpy, without okbc.
 2. Every learner x basis in the registries, compiled and generic, on the same tasks.
-3. The cost of one learning step of every learner over ``KernelClustering`` held at 10, 100
-   and 1,000 clusters (online LSPI's is quadratic in them).
+3. The cost of one learning step of every learner over ``KernelClustering`` held at 1,000,
+   3,000 and 10,000 clusters on Acrobot (online LSPI's at 10, 100 and 1,000: it is quadratic
+   in them).
 4. The paper's method against the hand-written C loop ``../shared/anchors/okbc_mc.c`` (built
    with ``cc -O3 -march=native`` when a compiler is present), the same workload and settings:
    ns per step per cluster and the ratio, at about 375 clusters (sigma0 = 0.05) and 9,000
-   (sigma0 = 0.01).
+   (sigma0 = 0.01), over okbc runs whose cluster count is within 20% of the C's.
 5. Start-up: for every okbc task x basis x learner, a new process's first episode (agent
    built, one episode learned), with numba's disk cache empty and then warm.
 
@@ -149,31 +150,45 @@ def learner_rates(episodes: int) -> None:
                 print(f"{gym_id:<15}{learner:<26}{basis:<19}{steps:>8}{rates[0]:>12}{rates[1]:>11}")
 
 
+# Clusters at which one step is timed: online LSPI's step is quadratic in them.
+CLUSTER_CAPS = {"online_lspi": (10, 100, 1000)}
+TD_CLUSTER_CAPS = (1000, 3000, 10000)
+
+
 def cost_per_step() -> None:
     print("\nKernelClustering held at a cap, compiled path on okbc/Acrobot-RLGlue-v0:")
-    print(f"{'learner':<26}{'clusters':>9}{'us/step':>10}{'us/step/cluster':>17}")
+    print(f"{'learner':<26}{'clusters':>9}{'us/step':>10}{'ns/step/cluster':>17}")
     for learner, cls in LEARNERS.items():
-        for clusters in (10, 100, 1000):
+        for clusters in CLUSTER_CAPS.get(learner, TD_CLUSTER_CAPS):
             basis = KernelClustering(sigma0=0.01, max_clusters=clusters)
             env = gym.make("okbc/Acrobot-RLGlue-v0", max_steps=2000)
             agent = cls(env, basis, seed=SEED)
             while agent.basis.n_features < clusters:
                 agent.learn(episodes=1)
             records, seconds = timed(lambda a=agent: a.learn(episodes=5))
-            us = 1e6 * seconds / records["steps"].sum()
-            print(f"{learner:<26}{clusters:>9}{us:>10.2f}{us / clusters:>17.4f}")
+            ns = 1e9 * seconds / records["steps"].sum()
+            print(f"{learner:<26}{clusters:>9}{ns / 1e3:>10.2f}{ns / clusters:>17.2f}")
 
 
 C_ANCHOR = Path(__file__).resolve().parents[2] / "shared" / "anchors" / "okbc_mc.c"
 
 
-def agent(sigma0: float) -> SarsaLambda:
+def agent(sigma0: float, seed: int) -> SarsaLambda:
     """The C loop's method and settings in okbc."""
     basis = KernelClustering(
         sigma0=sigma0, prior_count=5.0, new_weight="zero", update_order="td_first"
     )
     env = gym.make("okbc/MountainCar-RLGlue-v0", max_steps=5000)
-    return SarsaLambda(env, basis, alpha=0.05, seed=SEED)
+    return SarsaLambda(env, basis, alpha=0.05, seed=seed)
+
+
+# The C's random stream is not okbc's: a run's cluster count depends on its seed (at sigma0 =
+# 0.05 some seeds build 30-60 clusters, others ~380), and a per-cluster cost is only
+# comparable between runs of about the same size. okbc's seeds are tried in order until
+# MATCHED_RUNS of them end within MATCH_TOLERANCE of the C's count.
+MATCHED_RUNS = 3
+MATCH_TOLERANCE = 0.2
+MAX_SEEDS = 10
 
 
 def against_c(episodes: int = 100) -> None:
@@ -184,12 +199,12 @@ def against_c(episodes: int = 100) -> None:
     if compiler is None or not C_ANCHOR.exists():
         print("  skipped: " + ("no C compiler" if compiler is None else f"no {C_ANCHOR}"))
         return
+    agent(0.05, SEED).learn(episodes=1)  # compile outside the timing
     with tempfile.TemporaryDirectory() as tmp:
         binary = Path(tmp) / "okbc_mc"
         build = [compiler, "-O3", "-march=native", "-o", str(binary), str(C_ANCHOR), "-lm"]
         subprocess.run(build, check=True)
-        print(f"{'sigma0':>7}{'clusters C/okbc':>17}{'C ns/step/cl':>14}{'okbc ns/step/cl':>17}"
-              f"{'okbc / C':>10}")  # fmt: skip
+        print(f"{'sigma0':>7}{'run':>8}{'clusters':>10}{'ns/step/cl':>12}{'okbc / C':>10}")
         for sigma0 in (0.05, 0.01):
             out = subprocess.run(
                 [str(binary), str(episodes), str(sigma0)],
@@ -198,17 +213,22 @@ def against_c(episodes: int = 100) -> None:
                 check=True,
             ).stdout.split()
             c = dict(zip(out[::2], out[1::2], strict=True))
-            c_ns = float(c["ns_per_step_per_cluster"])
-
-            agent(sigma0).learn(episodes=1)  # compile outside the timing
-            timed_agent = agent(sigma0)
-            records, seconds = timed(lambda a=timed_agent: a.learn(episodes=episodes))
-            clusters = timed_agent.basis.n_features
-            ns = 1e9 * seconds / records["steps"].sum() / clusters
-            print(f"{sigma0:>7}{c['clusters'] + '/' + str(clusters):>17}{c_ns:>14.2f}{ns:>17.2f}"
-                  f"{ns / c_ns:>10.2f}")  # fmt: skip
-    print("  (the runs differ in their random streams, and so in how many clusters they build: "
-          "per-cluster costs compare where the counts are close)")  # fmt: skip
+            c_clusters, c_ns = int(c["clusters"]), float(c["ns_per_step_per_cluster"])
+            print(f"{sigma0:>7}{'C':>8}{c_clusters:>10}{c_ns:>12.2f}")
+            ratios = []
+            for seed in range(MAX_SEEDS):
+                timed_agent = agent(sigma0, seed)
+                records, seconds = timed(lambda a=timed_agent: a.learn(episodes=episodes))
+                clusters = timed_agent.basis.n_features
+                ns = 1e9 * seconds / records["steps"].sum() / clusters
+                matched = abs(clusters - c_clusters) <= MATCH_TOLERANCE * c_clusters
+                ratios += [ns / c_ns] if matched else []
+                note = f"{ns / c_ns:>10.2f}" if matched else "  (size not matched)"
+                print(f"{sigma0:>7}{f'okbc {seed}':>8}{clusters:>10}{ns:>12.2f}{note}")
+                if len(ratios) == MATCHED_RUNS:
+                    break
+            summary = f"{np.median(ratios):.2f}" if ratios else "no run of matched size"
+            print(f"{sigma0:>7}  okbc / C, median of the matched runs: {summary}")
 
 
 FIRST_EPISODE = """

@@ -380,3 +380,14 @@ def test_a_normalized_step_moves_q_by_alpha_times_the_td_error():
         delta = sarsa_update(phi_s, 0, w, np.zeros(2), np.ones(2), s, reward=1.0)
         assert delta == 1.0
         assert phi_s[:, 0] @ w == pytest.approx(moved)
+
+
+@pytest.mark.parametrize("n_actions", [1, 2, 3, 4, 5, 7])
+def test_q_values_sum_each_action_as_q_value_does(n_actions):
+    # several actions per pass over the features, with the last pass's spare slots repeating
+    # the last action: every action's sum must be q_value's, to the bit
+    rng = np.random.default_rng(n_actions)
+    phi, w = rng.normal(size=(50, n_actions)), rng.normal(size=50)
+    q = np.full(n_actions, np.nan)
+    K.q_values(phi, 37, w, q)
+    assert [q[a] for a in range(n_actions)] == [K.q_value(phi, 37, w, a) for a in range(n_actions)]

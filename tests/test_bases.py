@@ -36,11 +36,32 @@ def visit(basis, s, a):
     return first
 
 
-def test_state_kernel_is_eq_10():
-    value = kc.state_kernel(
-        np.array([0.5, 0.5]), np.array([[0.4, 0.3]]), np.array([[0.01, 0.04]]), 0
-    )
-    assert value == pytest.approx(math.exp(-0.5 * (0.1**2 / 0.01 + 0.2**2 / 0.04)))
+def test_features_are_eq_10_times_eq_11_and_refresh_gives_the_same_bits():
+    basis = bound_clustering(sigma0=0.1)
+    rng = np.random.default_rng(3)
+    n, d = 7, basis.n_dims
+    counts = rng.uniform(0.5, 5.0, (n, basis.n_actions))
+    arrays = {
+        "mu": rng.uniform(0, 1, (n, d)),
+        "variance": rng.uniform(0.001, 0.05, (n, d)),
+        "counts": counts,
+        "totals": counts.sum(axis=1),
+    }
+    basis.set_state(arrays, n)
+    s = np.array([0.5, 0.25])
+    phi = phi_of(basis, s)
+    q = (((s - arrays["mu"]) ** 2) / arrays["variance"]).sum(axis=1)
+    expected = np.exp(-0.5 * q)[:, None] * counts / arrays["totals"][:, None]
+    np.testing.assert_allclose(phi[:n], expected, rtol=1e-14, atol=1e-300)
+    # the vectorised pass over all clusters and the one-cluster refresh add the same terms
+    # in the same order: a visit refreshes one row, and both paths must agree to the bit
+    rows = np.zeros_like(phi)
+    for j in range(n):
+        kc.refresh(basis.state, j, s, rows)
+    assert np.array_equal(rows[:n], phi[:n])
+    # stored one row per dimension, saved one row per cluster, as ever
+    saved = basis.arrays()
+    assert all(np.array_equal(saved[k][:n], arrays[k]) for k in arrays)
 
 
 def test_first_pair_creates_a_cluster_with_the_papers_prototype():

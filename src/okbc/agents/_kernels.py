@@ -115,10 +115,18 @@ def q_value(phi, n, w, a):
 
 @njit(cache=True)
 def q_values(phi, n, w, q):
-    """Q(s, a) = phi(s, a)^T w for every action (Eq. 5): each sum in a register (accumulating
-    in ``q`` goes through memory at every term), in the same order as ever."""
-    for a in range(q.shape[0]):
-        q[a] = q_value(phi, n, w, a)
+    """Q(s, a) = phi(s, a)^T w for every action (Eq. 5), three actions per pass over the
+    features with each sum in a register (accumulating in ``q`` goes through memory at every
+    term); each sum adds the same terms in the same order as :func:`q_value`."""
+    last = q.shape[0] - 1
+    for a0 in range(0, last + 1, 3):
+        a1, a2 = min(a0 + 1, last), min(a0 + 2, last)  # repeats the last action at the end
+        q0 = q1 = q2 = 0.0
+        for f in range(n):
+            q0 += phi[f, a0] * w[f]
+            q1 += phi[f, a1] * w[f]
+            q2 += phi[f, a2] * w[f]
+        q[a0], q[a1], q[a2] = q0, q1, q2
 
 
 @njit(cache=True)

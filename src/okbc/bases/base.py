@@ -235,6 +235,15 @@ def grow_rows(array, capacity, fill):
 
 
 @njit(cache=True)
+def grow_columns(array, capacity, fill):
+    """A 2-d ``array`` with its second axis enlarged to ``capacity``, new columns set to
+    ``fill``."""
+    grown = np.full((array.shape[0], capacity), fill, dtype=array.dtype)
+    grown[:, : array.shape[1]] = array
+    return grown
+
+
+@njit(cache=True)
 def fixed_adapt(state, n, s, a, phi_s, td_error):
     """``adapt`` of a fixed basis: it learns nothing from visits."""
     return n, 0, 0

@@ -38,6 +38,7 @@ from okbc.bases.base import (
     Basis,
     BasisKernels,
     check_widths,
+    grow_columns,
     grow_rows,
     widths_param,
     widths_per_dimension,
@@ -60,19 +61,23 @@ class ClusterState(NamedTuple):
 
     constants: np.ndarray  # one element of dtype CONSTANT_FIELDS
     initial_variance: np.ndarray  # diag(Sigma_0), scaled units, (n_dims,)
-    mu: np.ndarray  # centroids, (capacity, n_dims)
-    variance: np.ndarray  # diagonal covariances, (capacity, n_dims)
+    # One row per dimension, so that the distance pass runs along the clusters, where it
+    # vectorises; saved files keep one row per cluster (TRANSPOSED).
+    mu: np.ndarray  # centroids, (n_dims, capacity)
+    variance: np.ndarray  # diagonal covariances, (n_dims, capacity)
     counts: np.ndarray  # n_{j,m}, (capacity, n_actions)
     totals: np.ndarray  # nu_j = sum_m n_{j,m}, (capacity,)
     # p_{j,m} = n_{j,m} / nu_j, the same division done once where the counts change rather
     # than at every read; rebuilt from the counts, never saved
     probabilities: np.ndarray  # (capacity, n_actions)
+    distances: np.ndarray  # scratch: (s - mu_j)^T Sigma_j^-1 (s - mu_j) per cluster, (capacity,)
 
 
-CONSTANTS, INITIAL_VARIANCE, MU, VARIANCE, COUNTS, TOTALS, PROBABILITIES = range(
+CONSTANTS, INITIAL_VARIANCE, MU, VARIANCE, COUNTS, TOTALS, PROBABILITIES, DISTANCES = range(
     len(ClusterState._fields)
 )
 LEARNED = ("mu", "variance", "counts", "totals")  # what save() stores; the rest is rebuilt
+TRANSPOSED = ("mu", "variance")  # stored one row per dimension, saved one row per cluster
 
 # The kernels' constants, a one-element structured array (fast to pass from Python to numba).
 CONSTANT_FIELDS = np.dtype(
@@ -88,40 +93,46 @@ CONSTANT_FIELDS = np.dtype(
 
 
 @njit(cache=True)
-def state_kernel(s, mu, variance, j):
-    """K_s(s, mu_j, Sigma_j) for a diagonal Sigma_j (Eq. 10); whole arrays and j, not row views
-    (a view costs reference counting)."""
-    q = 0.0
-    for d in range(s.shape[0]):
-        diff = s[d] - mu[j, d]
-        q += diff * diff / variance[j, d]
+def kernel_of_distance(q):
+    """K_s = exp(-q / 2) (Eq. 10) of the squared Mahalanobis distance q."""
     if q > 2.0 * EXP_IS_ZERO:
         return 0.0  # what exp returns there, without its slow path
     return math.exp(-0.5 * q)
 
 
 @njit(cache=True)
-def basis_functions(state, first, last, s, phi):
-    """phi_j(s, a) = K((s, a), m_j) = K_s * p_{j,a} for clusters first..last-1 (Eqs. 9, 11).
+def features(state, n, s, phi):
+    """phi_j(s, a) = K((s, a), m_j) = K_s * p_{j,a} for clusters 0..n-1 (Eqs. 9-11).
 
-    One loop here rather than a helper per cluster: a call that takes arrays costs reference
-    counting, several times the kernel itself.
+    The distances first, one dimension at a time along the clusters (a loop that vectorises),
+    then the kernels: the same sums in the same order as :func:`refresh`'s.
     """
     mu, variance, probabilities = state[MU], state[VARIANCE], state[PROBABILITIES]
-    for j in range(first, last):
-        k_s = state_kernel(s, mu, variance, j)
+    q = state[DISTANCES]
+    for j in range(n):
+        diff = s[0] - mu[0, j]
+        q[j] = diff * diff / variance[0, j]
+    for d in range(1, s.shape[0]):
+        for j in range(n):
+            diff = s[d] - mu[d, j]
+            q[j] += diff * diff / variance[d, j]
+    for j in range(n):
+        k_s = kernel_of_distance(q[j])
         for a in range(phi.shape[1]):
             phi[j, a] = k_s * probabilities[j, a]
 
 
 @njit(cache=True)
-def features(state, n, s, phi):
-    basis_functions(state, 0, n, s, phi)
-
-
-@njit(cache=True)
 def refresh(state, j, s, phi):
-    basis_functions(state, j, j + 1, s, phi)
+    """Row j of :func:`features`, after cluster j changed."""
+    mu, variance, probabilities = state[MU], state[VARIANCE], state[PROBABILITIES]
+    q = 0.0
+    for d in range(s.shape[0]):
+        diff = s[d] - mu[d, j]
+        q += diff * diff / variance[d, j]
+    k_s = kernel_of_distance(q)
+    for a in range(phi.shape[1]):
+        phi[j, a] = k_s * probabilities[j, a]
 
 
 @njit(cache=True)
@@ -129,8 +140,8 @@ def create_cluster(state, k, s, a):
     """A new prototype at the visited pair: mu_k = s, Sigma_k = Sigma_0, p_{k,a} = p_0."""
     c = state[CONSTANTS][0]
     mu, counts, totals = state[MU], state[COUNTS], state[TOTALS]
-    mu[k] = s
-    state[VARIANCE][k] = state[INITIAL_VARIANCE]
+    mu[:, k] = s
+    state[VARIANCE][:, k] = state[INITIAL_VARIANCE]
     counts[k] = c.other_count
     counts[k, a] = c.created_count
     totals[k] = counts[k].sum()
@@ -151,13 +162,13 @@ def adapt_winner(state, j, s, a, kernel_value):
     mu, variance, counts, totals = state[MU], state[VARIANCE], state[COUNTS], state[TOTALS]
     rate = c.eta * kernel_value
     for d in range(s.shape[0]):
-        mu[j, d] += rate * (s[d] - mu[j, d])  # Eq. 13
-        diff = s[d] - mu[j, d]  # with the new centroid
+        mu[d, j] += rate * (s[d] - mu[d, j])  # Eq. 13
+        diff = s[d] - mu[d, j]  # with the new centroid
         if c.running_average:
-            variance[j, d] += rate * (diff * diff - variance[j, d])
+            variance[d, j] += rate * (diff * diff - variance[d, j])
         else:
-            variance[j, d] += rate * (diff * diff)  # Eq. 14
-        variance[j, d] = max(variance[j, d], MIN_VARIANCE)
+            variance[d, j] += rate * (diff * diff)  # Eq. 14
+        variance[d, j] = max(variance[d, j], MIN_VARIANCE)
     counts[j, a] += 1.0  # Eq. 15
     totals[j] += 1.0
     update_probabilities(state, j)
@@ -184,11 +195,12 @@ def grow(state, capacity):
     return (
         state[CONSTANTS],
         state[INITIAL_VARIANCE],
-        grow_rows(state[MU], capacity, 0.0),
-        grow_rows(state[VARIANCE], capacity, 1.0),
+        grow_columns(state[MU], capacity, 0.0),
+        grow_columns(state[VARIANCE], capacity, 1.0),
         grow_rows(state[COUNTS], capacity, 1.0),
         grow_rows(state[TOTALS], capacity, 1.0),
         grow_rows(state[PROBABILITIES], capacity, 1.0),
+        grow_rows(state[DISTANCES], capacity, 0.0),
     )
 
 
@@ -299,11 +311,12 @@ class KernelClustering(Basis):
             ClusterState(
                 constants=constants,
                 initial_variance=np.ascontiguousarray(sigma**2),
-                mu=np.zeros((cap, d)),
-                variance=np.ones((cap, d)),
+                mu=np.zeros((d, cap)),
+                variance=np.ones((d, cap)),
                 counts=np.ones((cap, m)),
                 totals=np.ones(cap),
                 probabilities=np.ones((cap, m)),
+                distances=np.zeros(cap),
             )
         )
         self.n_features = 0
@@ -326,7 +339,7 @@ class KernelClustering(Basis):
 
     @property
     def capacity(self) -> int:
-        return self.state[MU].shape[0]
+        return self.state[TOTALS].shape[0]
 
     def limit(self, max_features: int) -> None:
         """Create no cluster past ``max_features`` (sets ``max_clusters``); at the cap, pairs
@@ -352,12 +365,12 @@ class KernelClustering(Basis):
     @property
     def centroids(self) -> np.ndarray:
         """mu_j of every cluster, in observation units, shape (n_clusters, n_dims)."""
-        return self.lo + self.state[MU][: self.n_features] * self.span
+        return self.lo + self.state[MU][:, : self.n_features].T * self.span
 
     @property
     def variances(self) -> np.ndarray:
         """Diagonal of Sigma_j of every cluster, in observation units squared."""
-        return self.state[VARIANCE][: self.n_features] * self.span**2
+        return self.state[VARIANCE][:, : self.n_features].T * self.span**2
 
     @property
     def action_probabilities(self) -> np.ndarray:
@@ -386,7 +399,9 @@ class KernelClustering(Basis):
 
     def arrays(self) -> dict[str, np.ndarray]:
         state = self.named_state._asdict()
-        return {k: state[k] for k in LEARNED}
+        return {
+            k: np.ascontiguousarray(state[k].T) if k in TRANSPOSED else state[k] for k in LEARNED
+        }
 
     def set_state(self, arrays: dict[str, np.ndarray], n_features: int) -> None:
         """Restore learned arrays (from :meth:`arrays`, a snapshot or a file), after checking
@@ -421,8 +436,14 @@ class KernelClustering(Basis):
             or (used["totals"] <= 0).any()
         ):
             raise ValueError("KernelClustering totals must be positive sums of the counts")
-        learned = {k: np.ascontiguousarray(arrays[k]) for k in LEARNED}
+        learned = {
+            k: np.ascontiguousarray(arrays[k].T if k in TRANSPOSED else arrays[k]) for k in LEARNED
+        }
         probabilities = np.ones_like(learned["counts"])
         probabilities[:n] = learned["counts"][:n] / learned["totals"][:n, None]
-        self.state = tuple(self.named_state._replace(**learned, probabilities=probabilities))
+        self.state = tuple(
+            self.named_state._replace(
+                **learned, probabilities=probabilities, distances=np.zeros(capacity)
+            )
+        )
         self.n_features = int(n)

@@ -375,9 +375,7 @@ class KernelClustering(Basis):
     @property
     def action_probabilities(self) -> np.ndarray:
         """p_j of every cluster, shape (n_clusters, n_actions)."""
-        state = self.named_state
-        counts, totals = state.counts[: self.n_features], state.totals[: self.n_features]
-        return counts / totals[:, None]
+        return self.state[PROBABILITIES][: self.n_features].copy()
 
     # -- plain data ----------------------------------------------------------------------------
 

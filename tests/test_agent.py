@@ -366,7 +366,7 @@ def test_an_array_header_claiming_terabytes_is_refused_before_reading(tmp_path):
     with zipfile.ZipFile(path, "w") as archive:
         for name, data in members.items():
             archive.writestr(name, data)
-    with pytest.raises(AgentFileError, match=r"array 'w' claims shape \(10000000000000,\)"):
+    with pytest.raises(AgentFileError, match=r"array 'w' has shape \(10000000000000,\)"):
         SarsaLambda.load(path)
 
 

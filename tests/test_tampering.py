@@ -58,7 +58,12 @@ def test_a_run_whose_files_changed_is_redone_and_said(done, damage):
     stream = io.StringIO()
     again = run_experiment(EXP, out, workers=1, stream=stream)
     said = stream.getvalue()
-    assert "run 0's files are unfinished or do not match their checksums" in said
+    why = (
+        "seal file is not a seal okbc writes"
+        if damage == "seal"
+        else "files are unfinished or do not match their checksums"
+    )
+    assert f"run 0's {why}" in said
     assert "run 1's" not in said
     for key in ("steps", "return"):
         np.testing.assert_array_equal(again[key], records[key])  # redone to the same numbers
@@ -86,13 +91,23 @@ def test_an_edited_record_of_what_produced_the_runs_is_refused(done, field):
         load_results(out)
 
 
-def test_edited_resolved_settings_are_refused_before_any_work(done):
-    out, _ = done
+@pytest.mark.parametrize("field", ["resolved_settings", "code"])
+def test_runs_made_by_other_code_or_defaults_are_all_redone_and_said(done, field):
+    out, records = done
     config = json.loads((out / "config.json").read_text())
-    config["resolved_settings"]["learner"]["lam"] = 0.5
+    if field == "code":
+        config["code"] = "0" * 16  # another version of okbc's learning code
+    else:
+        config["resolved_settings"]["learner"]["lam"] = 0.5  # other defaults
     (out / "config.json").write_text(json.dumps(config))
-    with pytest.raises(ValueError, match="resolved_settings differ from what this okbc resolves"):
-        run_experiment(EXP, out, workers=1)
+    stream = io.StringIO()
+    again = run_experiment(EXP, out, workers=1, stream=stream)
+    assert f"config.json's {field} differ); running them all again" in stream.getvalue()
+    np.testing.assert_array_equal(again["steps"], records["steps"])
+    assert json.loads((out / "config.json").read_text()) != config  # rewritten by this code
+    stamp = run_csv(out, 0).stat().st_mtime_ns
+    run_experiment(EXP, out, workers=1, stream=io.StringIO())
+    assert run_csv(out, 0).stat().st_mtime_ns == stamp  # and resumed as its own since
 
 
 @pytest.mark.parametrize("text", ['{"experiment": 5}', "[1, 2]", '"x"', "{}", "\x00\xff"])

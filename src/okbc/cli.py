@@ -7,10 +7,10 @@ import dataclasses
 import inspect
 import re
 import sys
-import tomllib
 from pathlib import Path
 
 from okbc import figures
+from okbc._io import read_toml
 from okbc.agents import LEARNERS
 from okbc.bases import BASES
 from okbc.envs import ENV_IDS, RLGLUE_MAX_STEPS, TASKS, VARIANTS
@@ -36,7 +36,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.command(args)
-    except (ValueError, TypeError, OSError, ImportError, tomllib.TOMLDecodeError) as exc:
+    except (ValueError, TypeError, OSError, ImportError) as exc:
         parser.exit(2, f"okbc: error: {exc}\n")
     except KeyboardInterrupt:
         parser.exit(130, INTERRUPTED)
@@ -177,7 +177,7 @@ def _study(commands, name: str, help: str, description: str, report: str):
 def experiment_from_args(args: argparse.Namespace) -> Experiment:
     config: dict = {}
     if args.config is not None:
-        config = tomllib.loads(args.config.read_text())
+        config = read_toml(args.config)
         unknown = sorted(set(config) - {*EXPERIMENT_KEYS, "settings"})
         if unknown:
             raise ValueError(

@@ -5,6 +5,11 @@ from __future__ import annotations
 import math
 import numbers
 
+import numpy as np
+
+# The kernels count in int64: no integer setting may be larger.
+INT64_MAX = 2**63 - 1
+
 
 def check_number(name: str, value: object) -> float:
     if isinstance(value, bool) or not isinstance(value, numbers.Real) or math.isnan(value):
@@ -31,16 +36,22 @@ def check_in_range(
     return x
 
 
-def check_int(name: str, value: object, minimum: int, maximum: int | None = None) -> int:
-    allowed = f"an int >= {minimum}" + ("" if maximum is None else f" and <= {maximum:,}")
+def check_int(name: str, value: object, minimum: int, maximum: int = INT64_MAX) -> int:
+    """``value`` as an int in [minimum, maximum] (by default, what int64 holds)."""
+    allowed = f"an int >= {minimum}" + (
+        " and < 2**63" if maximum == INT64_MAX else f" and <= {maximum:,}"
+    )
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
         raise TypeError(f"{name} must be {allowed}, got {value!r}")
-    if value < minimum or (maximum is not None and value > maximum):
+    if value < minimum or value > maximum:
         raise ValueError(f"{name} must be {allowed}, got {value!r}")
     return int(value)
 
 
 def check_bool(name: str, value: object) -> bool:
+    """``value`` if it is ``True`` or ``False`` (numpy's too): never a string or a number."""
+    if isinstance(value, np.bool_):
+        value = bool(value)
     if not isinstance(value, bool):
         raise TypeError(f"{name} must be true or false, got {value!r}")
     return value

@@ -33,14 +33,13 @@ import functools
 import hashlib
 import math
 import types
-from pathlib import Path
 from types import SimpleNamespace
 from typing import Any, NamedTuple
 
 import numpy as np
-from numba import njit
 
-import okbc
+from okbc import _source
+from okbc._jit import njit
 from okbc._rng import integer, uniform
 from okbc.bases.base import BasisKernels, grow_rows, scale_state
 
@@ -64,6 +63,7 @@ EPISODE_RECORD = np.dtype(
         ("steps", np.int64),
         ("return", np.float64),
         ("mean_abs_td_error", np.float64),
+        ("truncated", np.bool_),  # ended by a time limit or step cap, not by the task
     ]
 )
 
@@ -363,6 +363,7 @@ def run_episode(
         status = STATUS_OK if math.isfinite(delta) else STATUS_DIVERGED
         truncated = max_steps >= 0 and record[0].steps >= max_steps
         if status == STATUS_DIVERGED or terminated or truncated:
+            record[0].truncated = truncated and not terminated
             return status, n, basis, w, scale, learner, phi_s, phi_next, state
         s = s_next
         phi_s, phi_next = phi_next, phi_s
@@ -399,20 +400,10 @@ def specialize(basis: BasisKernels, learner: LearnerKernels, task=None) -> Simpl
         bound.update(task_step=task[0], task_observe=task[1])
     namespace.update(bound)
     names = sorted(f"{k}={v.py_func.__module__}.{v.py_func.__qualname__}" for k, v in bound.items())
-    key = hashlib.sha256("\n".join([_source_digest(), *names]).encode()).hexdigest()[:16]
+    key = hashlib.sha256("\n".join([_source.digest(), *names]).encode()).hexdigest()[:16]
     for template in _TEMPLATES:
         copy = types.FunctionType(template.__code__, namespace, template.__name__)
         copy.__qualname__ = f"{template.__name__}_{key}"
         # Inlined into run_episode: a call that passes arrays costs reference counting per array.
         namespace[template.__name__] = njit(inline="always", cache=True)(copy)
     return SimpleNamespace(**{t.__name__: namespace[t.__name__] for t in _TEMPLATES})
-
-
-@functools.cache
-def _source_digest() -> str:
-    """SHA-256 of every module of the okbc package, as installed."""
-    digest = hashlib.sha256()
-    for path in sorted(Path(okbc.__file__).parent.rglob("*.py")):
-        digest.update(path.relative_to(Path(okbc.__file__).parent).as_posix().encode())
-        digest.update(path.read_bytes())
-    return digest.hexdigest()

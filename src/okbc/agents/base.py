@@ -29,7 +29,6 @@ import json
 import os
 import time
 import warnings
-import zipfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, ClassVar
@@ -41,6 +40,7 @@ from gymnasium.wrappers import OrderEnforcing, PassiveEnvChecker, TimeLimit
 
 from okbc import _rng
 from okbc._io import atomic_savez
+from okbc.agents import _file
 from okbc.agents import _kernels as K
 from okbc.bases import BASES, Basis
 from okbc.bases.base import scale_state
@@ -48,7 +48,11 @@ from okbc.envs import OkbcEnv
 from okbc.validation import check_bool, check_choice, check_in_range, check_int
 
 PATHS = ("auto", "compiled", "generic")
-FILE_FORMAT = "okbc.agent/1"
+# The longest episode learn() runs unless told otherwise: an env with no time limit of its own
+# would otherwise never end (the record's "truncated" says where the cap cut one).
+MAX_EPISODE_STEPS = 100_000
+# The kernels count steps in int64.
+INT64_MAX = np.iinfo(np.int64).max
 # Each episode's record, by name: the learn() dict, the run CSVs and the figures use these keys.
 RECORD_KEYS = ("episode", *K.EPISODE_RECORD.names, "basis_size", "seconds")
 # Constructor arguments that are not settings of the learner.
@@ -215,16 +219,27 @@ class LinearAgent:
 
     # -- learning ------------------------------------------------------------------------------
 
-    def learn(self, episodes: int, callback: Callback | None = None) -> dict[str, np.ndarray]:
+    def learn(
+        self,
+        episodes: int,
+        callback: Callback | None = None,
+        max_episode_steps: int | None = MAX_EPISODE_STEPS,
+    ) -> dict[str, np.ndarray]:
         """Run up to ``episodes`` learning episodes; returns per-episode arrays.
 
         Keys (:data:`RECORD_KEYS`): ``episode`` (counting from 0 over the agent's life),
-        ``steps``, ``return``, ``mean_abs_td_error``, ``basis_size`` (features after the
-        episode) and ``seconds``. ``callback(record, agent)``, if given, is called after every
-        episode with that episode's record (a dict of those keys); returning ``False`` stops
-        learning there, as in Stable-Baselines3.
+        ``steps``, ``return``, ``mean_abs_td_error``, ``truncated`` (the episode ended by a
+        time limit or step cap, not by the task), ``basis_size`` (features after the episode)
+        and ``seconds``. ``callback(record, agent)``, if given, is called after every episode
+        with that episode's record (a dict of those keys); returning ``False`` stops learning
+        there, as in Stable-Baselines3. ``max_episode_steps`` cuts an episode that is still
+        running after that many steps (a truncation, as a ``TimeLimit`` would; the env's own
+        limit applies too when it is shorter); ``None``: no cap beyond the env's own, so an env
+        that never ends runs for ever.
         """
         check_int("episodes", episodes, 1)
+        cap = None if max_episode_steps is None else check_int(
+            "max_episode_steps", max_episode_steps, 1)  # fmt: skip
         if self.env is None:
             raise RuntimeError("this agent has no environment: pass env= to load()")
         if callback is not None and not callable(callback):
@@ -237,7 +252,7 @@ class LinearAgent:
             obs = self._reset()
             record = np.zeros(1, dtype=K.EPISODE_RECORD)
             run = self._compiled_episode if self._compiled is not None else self._generic_episode
-            diverged = run(obs, settings, record)
+            diverged = run(obs, settings, record, cap)
             if not diverged and not np.isfinite(self.w[: self.basis.n_features]).all():
                 diverged = True
             if diverged:
@@ -272,11 +287,31 @@ class LinearAgent:
 
     def _reset(self) -> np.ndarray:
         if self._env_seeded:
-            obs, _ = self.env.reset()
+            result = self.env.reset()
         else:
-            obs, _ = self.env.reset(seed=self._env_seed)
+            result = self.env.reset(seed=self._env_seed)
             self._env_seeded = True
-        return self._checked(obs, "reset()")
+        if not (isinstance(result, tuple) and len(result) == 2 and isinstance(result[1], dict)):
+            raise EnvOutputError(
+                f"{self._env_name()}.reset() returned {result!r:.100}; okbc expects Gymnasium's "
+                "(observation, info) (the old Gym API returned the observation alone)"
+            )
+        return self._checked(result[0], "reset()")
+
+    def _step(self, action: int, where: str) -> tuple:
+        """``env.step(action)``, refused unless it is Gymnasium's five values."""
+        result = self.env.step(action)
+        if not (isinstance(result, tuple) and len(result) == 5):
+            got = f"{len(result)} values" if isinstance(result, tuple) else f"{result!r:.100}"
+            raise EnvOutputError(
+                f"{self._env_name()}.step() returned {got} at {where} of episode "
+                f"{self.episodes_done}; okbc expects Gymnasium's (observation, reward, "
+                "terminated, truncated, info) (the old Gym API returned 4 values)"
+            )
+        return result
+
+    def _env_name(self) -> str:
+        return self.env.spec.id if self.env.spec is not None else type(self.env).__name__
 
     def _checked(self, obs, where: str, reward=0.0) -> np.ndarray:
         """What the env returned, as the kernels need it: a finite float vector of the
@@ -300,16 +335,16 @@ class LinearAgent:
             else None
         )
         if problem is not None:
-            name = self.env.spec.id if self.env.spec is not None else type(self.env).__name__
             raise EnvOutputError(
-                f"{name} returned {problem}, at {where} of episode {self.episodes_done}"
+                f"{self._env_name()} returned {problem}, at {where} of episode {self.episodes_done}"
             )
         return array
 
-    def _compiled_episode(self, obs: np.ndarray, settings: np.ndarray, record) -> bool:
+    def _compiled_episode(self, obs: np.ndarray, settings: np.ndarray, record, cap) -> bool:
         task, b = self._compiled, self.basis
         raw = self.env.unwrapped
-        max_steps = -1 if task.max_steps is None else task.max_steps
+        caps = [c for c in (task.max_steps, cap) if c is not None]
+        max_steps = min(caps) if caps else -1
         run_episode = K.specialize(b.kernels, self.kernels, (task.step, task.observe)).run_episode
         status, n, b.state, self.w, self.scale, learner, phi_s, phi_next, state = run_episode(
             b.state,
@@ -335,8 +370,8 @@ class LinearAgent:
         raw.state = state
         return status == K.STATUS_DIVERGED
 
-    def _generic_episode(self, obs: np.ndarray, settings: np.ndarray, record) -> bool:
-        b, episode, env = self.basis, self._episode, self.env
+    def _generic_episode(self, obs: np.ndarray, settings: np.ndarray, record, cap) -> bool:
+        b, episode = self.basis, self._episode
         s = scale_state(obs, b.lo, b.span)
         self._make_room(settings)
         a, b.n_features = episode.begin_episode(
@@ -345,8 +380,8 @@ class LinearAgent:
         )  # fmt: skip
         delta = 0.0
         while True:
-            obs, reward, terminated, truncated, _ = env.step(int(a))
             where = f"step {record[0]['steps'] + 1}"
+            obs, reward, terminated, truncated, _ = self._step(int(a), where)
             s_next = scale_state(self._checked(obs, where, reward), b.lo, b.span)
             self._make_room(settings)
             phi_s, phi_next = self._phi
@@ -371,7 +406,9 @@ class LinearAgent:
             )
             if not np.isfinite(delta):
                 return True
+            truncated = bool(truncated) or (cap is not None and record[0]["steps"] >= cap)
             if terminated or truncated:
+                record[0]["truncated"] = truncated and not terminated
                 return False
             s = s_next
             self._phi = (phi_next, phi_s)
@@ -446,11 +483,52 @@ class LinearAgent:
             "episodes_done": self.episodes_done,
             "env_rng": self._env_rng_state(),
         }
-        arrays = {f"basis.{k}": v for k, v in b.arrays().items()}
-        arrays.update({f"learner.{k}": v for k, v in self.arrays.items()})
-        arrays.update(w=self.w, scale=self.scale, rng=self._rng)
-        atomic_savez(path, meta=np.array(json.dumps(meta)), **arrays)
+        atomic_savez(path, meta=np.array(json.dumps(meta)), **self._file_arrays())
         return path
+
+    def _file_arrays(self, basis_state: tuple | None = None, capacity: int | None = None) -> dict:
+        """The arrays a saved file holds, by name: the agent's, or with ``basis_state`` and
+        ``capacity`` those of a fresh agent of that capacity (for :meth:`_file_layout`)."""
+        b = self.basis
+        if basis_state is None:
+            learned, learner = b.arrays(), self.arrays
+            w, scale = self.w, self.scale
+        else:
+            now, b.state = b.state, basis_state  # arrays() names the fields of b.state
+            try:
+                learned = b.arrays()
+            finally:
+                b.state = now
+            learner, w = self.new_arrays(capacity), np.zeros(capacity)
+            scale = w
+        return {
+            **{f"basis.{k}": v for k, v in learned.items()},
+            **{f"learner.{k}": v for k, v in learner.items()},
+            "w": w,
+            "scale": scale,
+            "rng": self._rng,
+        }
+
+    def _file_layout(self) -> Callable[[int], _file.Layout]:
+        """What a saved file of this (fresh, allocated) agent holds at a given capacity: each
+        array's shape and dtype. An axis that doubles with the capacity is a capacity axis;
+        the others are fixed (the state's dimensions, the actions)."""
+        b, start = self.basis, self.basis.capacity
+        fresh = self._file_arrays(b.state, start)
+        doubled = self._file_arrays(b.kernels.grow(b.state, 2 * start), 2 * start)
+
+        def layout(capacity: int) -> _file.Layout:
+            shapes = {}
+            for name, array in fresh.items():
+                shape = []
+                for n, n2 in zip(array.shape, doubled[name].shape, strict=True):
+                    if n != n2 and n * capacity % start:
+                        raise ValueError(f"a capacity of {capacity} does not fit array {name!r}")
+                    shape.append(n if n == n2 else n * capacity // start)
+                shapes[name] = (tuple(shape), array.dtype)
+            return shapes
+
+        return layout
 
     @classmethod
     def load(cls, path: str | os.PathLike, env: gym.Env | None = None) -> LinearAgent:
@@ -462,56 +540,55 @@ class LinearAgent:
         from okbc.agents import LEARNERS  # the registry imports this module
 
         path = Path(path)
-        meta, arrays = read_agent_file(path)
-        learner_cls = LEARNERS.get(meta["learner"])
-        if learner_cls is None or not issubclass(learner_cls, cls):
-            raise AgentFileError(
-                f"{path} holds a {meta['learner']!r} agent, not a {cls.__name__}; "
-                f"okbc.agents.load reads any of {sorted(LEARNERS)}"
-            )
-        basis_cls = {c.__name__: c for c in BASES.values()}.get(meta["basis"]["name"])
-        if basis_cls is None:
-            raise AgentFileError(f"{path}: unknown basis {meta['basis']['name']!r}")
-        bounds = np.array([meta["lo"], meta["high"]], dtype=np.float64).T
-        space = spaces.Box(bounds[:, 0], bounds[:, 1], dtype=np.float64)
-        if env is not None:
-            observation_space, n_actions = check_spaces(env)
-            if observation_space.shape != space.shape or n_actions != meta["n_actions"]:
-                raise ValueError(
-                    f"{path} was saved for {space.shape[0]}-d observations and "
-                    f"{meta['n_actions']} actions; this env has {observation_space.shape[0]} and "
-                    f"{n_actions}"
+        with _file.AgentArchive(path) as archive:
+            meta = archive.meta()
+            learner_cls = LEARNERS.get(meta["learner"])
+            if learner_cls is None or not issubclass(learner_cls, cls):
+                raise AgentFileError(
+                    f"{path} holds a {meta['learner']!r:.40} agent, not a {cls.__name__}; "
+                    f"okbc.agents.load reads any of {sorted(LEARNERS)}"
                 )
-        try:  # the classes check their own settings, the basis its arrays
-            basis = basis_cls(**meta["basis"]["params"])
-            agent = learner_cls(None, basis, **meta["params"])
-            basis.bind(space, meta["n_actions"])
-            basis.set_state(
-                {k[6:]: v for k, v in arrays.items() if k.startswith("basis.")},
-                meta["n_features"],
-            )
+            basis_cls = {c.__name__: c for c in BASES.values()}.get(meta["basis"]["name"])
+            if basis_cls is None:
+                raise AgentFileError(f"{path}: unknown basis {meta['basis']['name']!r:.40}")
+            bounds = np.array([meta["lo"], meta["high"]], dtype=np.float64).T
+            space = spaces.Box(bounds[:, 0], bounds[:, 1], dtype=np.float64)
+            if env is not None:
+                observation_space, n_actions = check_spaces(env)
+                if observation_space.shape != space.shape or n_actions != meta["n_actions"]:
+                    raise ValueError(
+                        f"{path} was saved for {space.shape[0]}-d observations and "
+                        f"{meta['n_actions']} actions; this env has "
+                        f"{observation_space.shape[0]} and {n_actions}"
+                    )
+            try:  # the classes check their own settings
+                basis = basis_cls(**meta["basis"]["params"])
+                agent = learner_cls(None, basis, **meta["params"])
+                basis.bind(space, meta["n_actions"])
+                if agent.feature_limit() is not None:
+                    basis.limit(agent.feature_limit())
+            except (TypeError, ValueError, OverflowError) as exc:
+                raise AgentFileError(f"{path}: {exc}") from exc
+            n, start = meta["n_features"], basis.capacity
+            if n > basis.max_features:
+                raise AgentFileError(
+                    f"{path}: meta n_features={n} is more than this basis ever has "
+                    f"({basis.max_features})"
+                )
+            agent._allocate()
+            # Capacity doubles only when the basis is full: never more than twice the features.
+            largest = min(max(start, 2 * n), basis.max_features)
+            arrays = archive.arrays(agent._file_layout(), (start, largest))
+        try:  # the basis checks its arrays' values
+            basis.set_state({k[6:]: v for k, v in arrays.items() if k.startswith("basis.")}, n)
         except (TypeError, ValueError) as exc:
             raise AgentFileError(f"{path}: {exc}") from exc
-        agent._allocate()
-        capacity = basis.capacity
-        expected = {
-            "w": agent.w,
-            "scale": agent.scale,
-            "rng": agent._rng,
-            **{f"learner.{k}": v for k, v in agent.arrays.items()},
-        }
-        for name, fresh in expected.items():
-            saved = arrays.get(name)
-            if saved is None or saved.dtype != fresh.dtype or saved.shape != fresh.shape:
-                got = "missing" if saved is None else f"{saved.dtype} {saved.shape}"
-                raise AgentFileError(
-                    f"{path}: array {name!r} must be {fresh.dtype} of shape {fresh.shape} for a "
-                    f"basis of capacity {capacity}, got {got}"
-                )
+        for name, saved in arrays.items():
             if saved.dtype.kind == "f" and not np.isfinite(saved).all():
                 raise AgentFileError(f"{path}: array {name!r} holds non-finite values")
         if not (arrays["scale"] > 0).all():
             raise AgentFileError(f"{path}: array 'scale' must be positive")
+        agent._allocate()
         agent.w, agent.scale, agent._rng = arrays["w"], arrays["scale"], arrays["rng"]
         agent.arrays = {k: arrays[f"learner.{k}"] for k in agent.array_names}
         agent.episodes_done = meta["episodes_done"]
@@ -551,7 +628,7 @@ def _restore_env_rng(env: gym.Env, state: object, path: Path) -> None:
     bit_generator = getattr(np.random, name)()
     try:
         bit_generator.state = state
-    except (TypeError, ValueError, KeyError, OverflowError) as exc:
+    except (TypeError, ValueError, KeyError, IndexError, OverflowError) as exc:
         raise AgentFileError(f"{path}: meta env_rng is not a valid {name} state ({exc})") from exc
     env.unwrapped.np_random = np.random.Generator(bit_generator)
 
@@ -588,101 +665,9 @@ def compiled_task_of(env: gym.Env):
     return task._replace(max_steps=min(caps) if caps else None), None
 
 
+AgentFileError = _file.AgentFileError
+FILE_FORMAT = _file.FILE_FORMAT
+
+
 class EnvOutputError(ValueError):
     """The env returned an observation or reward that the agent cannot learn from."""
-
-
-class AgentFileError(ValueError):
-    """A saved agent file that okbc refuses to read: it names the file and the bad field."""
-
-
-# What a saved agent may hold: a file is refused before loading an array past these.
-MAX_ARRAY_BYTES = 1 << 32
-_ARRAY_KINDS = "fiub"  # float, int, unsigned, bool: never objects, strings or structures
-_META_TYPES = {
-    "format": str,
-    "learner": str,
-    "params": dict,
-    "basis": dict,
-    "n_features": int,
-    "n_actions": int,
-    "lo": list,
-    "high": list,
-    "episodes_done": int,
-}
-
-
-def _array_headers(path: Path) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
-    """Every array's (shape, dtype) from its .npy header, without reading its data."""
-    headers = {}
-    with zipfile.ZipFile(path) as archive:
-        for info in archive.infolist():
-            name = info.filename.removesuffix(".npy")
-            with archive.open(info) as f:
-                version = np.lib.format.read_magic(f)
-                if version == (1, 0):
-                    shape, _, dtype = np.lib.format.read_array_header_1_0(f)
-                elif version == (2, 0):
-                    shape, _, dtype = np.lib.format.read_array_header_2_0(f)
-                else:
-                    raise ValueError(f"array {name!r} has .npy format {version}")
-            headers[name] = (shape, dtype)
-    return headers
-
-
-def read_agent_file(path: Path) -> tuple[dict, dict[str, np.ndarray]]:
-    """The meta data and arrays of a saved agent, each checked for what it may be before it is
-    read (an array's header before its data), so a crafted file is refused, never obeyed."""
-    try:
-        headers = _array_headers(path)
-    except FileNotFoundError:
-        raise
-    except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError) as exc:
-        raise AgentFileError(f"{path} is not a readable okbc agent file ({exc})") from exc
-    for name, (shape, dtype) in headers.items():
-        size = int(np.prod(shape, dtype=np.float64)) * dtype.itemsize
-        if name != "meta" and dtype.kind not in _ARRAY_KINDS:
-            raise AgentFileError(f"{path}: array {name!r} has dtype {dtype}, not a number")
-        if size > MAX_ARRAY_BYTES:
-            raise AgentFileError(
-                f"{path}: array {name!r} claims shape {shape} ({size:,} bytes), more than "
-                f"{MAX_ARRAY_BYTES:,}"
-            )
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {k: data[k] for k in data.files}
-    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
-        raise AgentFileError(f"{path} is not a readable okbc agent file ({exc})") from exc
-    try:
-        meta = json.loads(str(arrays.pop("meta")))
-        is_agent = isinstance(meta, dict) and meta.get("format") == FILE_FORMAT
-    except (KeyError, json.JSONDecodeError) as exc:
-        raise AgentFileError(f"{path} is not an okbc agent file ({exc})") from exc
-    if not is_agent:
-        raise AgentFileError(f"{path} is not an okbc agent file (expected format {FILE_FORMAT})")
-    for field, kind in _META_TYPES.items():
-        value = meta.get(field)
-        if not isinstance(value, kind) or isinstance(value, bool):
-            raise AgentFileError(f"{path}: meta field {field!r} must be a {kind.__name__}, got "
-                                 f"{value!r}")  # fmt: skip
-    if meta["n_features"] < 0 or meta["n_actions"] < 1 or meta["episodes_done"] < 0:
-        raise AgentFileError(
-            f"{path}: meta n_features={meta['n_features']}, n_actions={meta['n_actions']}, "
-            f"episodes_done={meta['episodes_done']} out of range"
-        )
-    try:
-        bounds = np.array([meta["lo"], meta["high"]], dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise AgentFileError(f"{path}: meta lo/high are not lists of numbers ({exc})") from exc
-    if bounds.ndim != 2 or bounds.shape[1] < 1 or not np.isfinite(bounds).all() or not (
-        bounds[0] < bounds[1]
-    ).all():  # fmt: skip
-        raise AgentFileError(f"{path}: meta lo/high must be finite with lo < high, got {bounds}")
-    if not isinstance(meta["basis"].get("name"), str) or not isinstance(
-        meta["basis"].get("params"), dict
-    ):  # fmt: skip
-        raise AgentFileError(f"{path}: meta basis must hold a name and params")
-    missing = {"w", "scale", "rng"} - set(arrays)
-    if missing:
-        raise AgentFileError(f"{path} is an incomplete okbc agent file: missing {sorted(missing)}")
-    return meta, arrays

@@ -30,8 +30,8 @@ from __future__ import annotations
 
 import gymnasium as gym
 import numpy as np
-from numba import njit
 
+from okbc._jit import njit
 from okbc.agents._kernels import LearnerKernels, q_value
 from okbc.agents.base import LinearAgent
 from okbc.bases import Basis

@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import gymnasium as gym
 import numpy as np
-from numba import njit
 
+from okbc._jit import njit
 from okbc.agents._kernels import LearnerKernels, constant_exploration, q_value, step_size
 from okbc.agents.base import LinearAgent, resolve_alpha, resolve_normalize_alpha
 from okbc.bases import Basis

@@ -24,7 +24,8 @@ from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 from gymnasium import spaces
-from numba import njit
+
+from okbc._jit import njit
 
 # The most features a basis may have: a learner keeps several float64 arrays of this length
 # (weights, traces, step sizes, features per action), so 4M features already take ~300 MB.
@@ -157,14 +158,26 @@ class Basis:
         return f"{type(self).__name__}({args})"
 
 
+# The widths a Gaussian kernel may have: the kernels divide by the squared width, which must be
+# a normal float (so is its reciprocal) for the distance to mean anything.
+MIN_WIDTH = float(np.sqrt(np.finfo(np.float64).tiny)) * 2
+MAX_WIDTH = float(np.sqrt(np.finfo(np.float64).max)) / 2
+
+
 def check_widths(name: str, value) -> None:
-    """A positive number, or a sequence of them (one per state dimension), or a ValueError."""
+    """A positive number, or a sequence of them (one per state dimension), each in
+    [:data:`MIN_WIDTH`, :data:`MAX_WIDTH`], or a ValueError."""
     try:
         widths = np.atleast_1d(np.asarray(value, dtype=np.float64))
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         widths = np.array([np.nan])
-    if widths.ndim != 1 or not np.all(np.isfinite(widths)) or not np.all(widths > 0):
-        raise ValueError(f"{name} must be a positive number or a list of them, got {value!r}")
+    if widths.ndim != 1 or widths.size == 0 or not np.all(np.isfinite(widths)):
+        raise ValueError(f"{name} must be a positive number or a list of them, got {value!r:.80}")
+    if not np.all((widths >= MIN_WIDTH) & (widths <= MAX_WIDTH)):
+        raise ValueError(
+            f"{name} must be in [{MIN_WIDTH:.1e}, {MAX_WIDTH:.1e}] (the kernels divide by its "
+            f"square), got {value!r:.80}"
+        )
 
 
 def widths_per_dimension(name: str, value, n_dims: int) -> np.ndarray:
@@ -182,16 +195,20 @@ def widths_param(value):
 def check_state_bounds(state_bounds) -> np.ndarray:
     try:
         bounds = np.array(state_bounds, dtype=np.float64)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         bounds = None
     if bounds is None or bounds.ndim != 2 or bounds.shape[1] != 2 or bounds.shape[0] == 0:
         raise ValueError(
             "state_bounds must be a sequence of (low, high) pairs, one per state dimension, "
             f"got {state_bounds!r}"
         )
-    if not np.isfinite(bounds).all() or not (bounds[:, 0] < bounds[:, 1]).all():
+    with np.errstate(over="ignore"):
+        span = bounds[:, 1] - bounds[:, 0]
+    valid = np.isfinite(bounds).all(axis=1) & np.isfinite(span) & (span >= np.finfo(float).tiny)
+    if not valid.all():
         raise ValueError(
-            f"state_bounds must be finite with low < high in every pair, got {bounds.tolist()}"
+            "state_bounds must be finite with low < high and a finite span high - low in every "
+            f"pair, got {bounds.tolist()}"
         )
     return bounds
 

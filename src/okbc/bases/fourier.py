@@ -25,8 +25,8 @@ import math
 from typing import Any
 
 import numpy as np
-from numba import njit
 
+from okbc._jit import njit
 from okbc.bases.base import (
     BasisKernels,
     FixedBasis,

@@ -32,8 +32,8 @@ import math
 from typing import Any
 
 import numpy as np
-from numba import njit
 
+from okbc._jit import njit
 from okbc.bases.base import (
     EXP_IS_ZERO,
     MAX_FEATURES,

@@ -23,8 +23,9 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from numba import njit, uint64
+from numba import uint64
 
+from okbc._jit import njit
 from okbc.bases.base import (
     MAX_FEATURES,
     BasisKernels,

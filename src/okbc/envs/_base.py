@@ -26,7 +26,9 @@ from typing import Any, ClassVar, NamedTuple
 import gymnasium as gym
 import numpy as np
 from gymnasium.envs.classic_control.utils import maybe_parse_reset_bounds
-from numba import njit
+
+from okbc._jit import njit
+from okbc.validation import check_bool, check_int
 
 VARIANTS = ("gymnasium", "rlglue")
 
@@ -58,13 +60,14 @@ def check_variant(variant: object) -> str:
 
 
 def check_max_steps(max_steps: object) -> int | None:
+    """A positive int that the kernels' int64 step count can reach, or None."""
     if max_steps is None:
         return None
-    if isinstance(max_steps, bool) or not isinstance(max_steps, numbers.Integral):
-        raise TypeError(f"max_steps must be a positive int or None, got {max_steps!r}")
-    if max_steps <= 0:
-        raise ValueError(f"max_steps must be a positive int or None, got {max_steps}")
-    return int(max_steps)
+    try:
+        return check_int("max_steps", max_steps, 1)
+    except (TypeError, ValueError) as exc:
+        message = f"max_steps must be a positive int below 2**63 or None, got {max_steps!r}"
+        raise type(exc)(message) from None
 
 
 def rlglue_only(variant: str, **options: object) -> None:
@@ -125,7 +128,7 @@ class OkbcEnv(gym.Env):
     ) -> None:
         self.variant = check_variant(variant)
         rlglue_only(self.variant, random_start=random_start)
-        self.random_start = bool(random_start)
+        self.random_start = check_bool("random_start", random_start)
         self.max_steps = check_max_steps(max_steps)
         if render_mode is not None:
             raise ValueError(

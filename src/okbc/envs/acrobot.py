@@ -33,8 +33,9 @@ from math import cos, pi, sin
 import llvmlite.binding
 import numpy as np
 from gymnasium import spaces
-from numba import float64, njit, types
+from numba import float64, types
 
+from okbc._jit import njit
 from okbc.envs._base import (
     CompiledTask,
     OkbcEnv,

@@ -29,8 +29,8 @@ import math
 
 import numpy as np
 from gymnasium import spaces
-from numba import njit
 
+from okbc._jit import njit
 from okbc.envs._base import (
     CompiledTask,
     OkbcEnv,

@@ -45,7 +45,7 @@ from okbc.envs import TASKS as TASK_CLASSES
 from okbc.experiments._pool import worker_pool
 from okbc.experiments.config import Experiment
 from okbc.experiments.results import Results
-from okbc.experiments.runner import COLUMNS, claim_folder, source_revision
+from okbc.experiments.runner import COLUMNS, claim_folder, hold_folders, source_revision
 from okbc.experiments.statistics import (
     ALPHA,
     TEST_NAME,
@@ -392,14 +392,15 @@ def benchmark(
     start = time.monotonic()
     suite = suite or Suite(FULL if full else SHORT)
     check_backend(workers, scheduler)
-    claim_folder(out, "benchmark", suite.definition(), "units")
-    report_dir = report_dir or out
-    workers = workers or os.cpu_count() or 1
-    local = scheduler is None and workers > 1
-    # One pool for both phases: its workers keep the kernels they compiled while tuning.
-    with worker_pool(workers) if local else contextlib.nullcontext() as pool:
-        results, chosen = _run(suite, out, workers, scheduler, stream, pool)
-    path = write_report(report_dir, suite, results, chosen, time.monotonic() - start)
+    with hold_folders([out]):
+        claim_folder(out, "benchmark", suite.definition(), "units")
+        report_dir = report_dir or out
+        workers = workers or os.cpu_count() or 1
+        local = scheduler is None and workers > 1
+        # One pool for both phases: its workers keep the kernels they compiled while tuning.
+        with worker_pool(workers) if local else contextlib.nullcontext() as pool:
+            results, chosen = _run(suite, out, workers, scheduler, stream, pool)
+        path = write_report(report_dir, suite, results, chosen, time.monotonic() - start)
     print(f"report: {path}\nfigures: {report_dir / 'figures'}", file=stream)
     return path
 

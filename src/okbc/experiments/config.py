@@ -17,6 +17,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from okbc._io import NestingError, check_depth, parse_json
 from okbc.agents import LEARNERS, LinearAgent
 from okbc.agents.base import NOT_SETTINGS
 from okbc.bases import BASES
@@ -32,6 +33,11 @@ DEFAULT_LEARNER = "sarsa_lambda"
 # 500 for CartPole-v1 and Acrobot-v1, none for the RL-Glue ids (their max_steps caps them).
 TIME_LIMIT = "time_limit"
 TIME_LIMIT_HELP = "TimeLimit of the registered id in steps; None keeps the id's own"
+# The largest experiment okbc accepts: each run is three files and each episode a CSV row, and
+# validating or resuming an experiment looks at every run. Beyond these, split the work into
+# several experiments (other seeds, other folders).
+MAX_RUNS = 10_000
+MAX_EPISODES = 100_000
 
 
 def parameters(callable_) -> dict[str, Any]:
@@ -87,8 +93,8 @@ class Experiment:
         check_choice("basis", self.basis, tuple(BASES))
         check_choice("learner", self.learner, tuple(LEARNERS))
         check_choice("variant", self.variant, VARIANTS)
-        check_int("episodes", self.episodes, 1)
-        check_int("runs", self.runs, 1)
+        check_size("episodes", self.episodes, MAX_EPISODES, "split learning over several runs")
+        check_size("runs", self.runs, MAX_RUNS, "split the runs over experiments with other seeds")
         check_int("seed", self.seed, 0)
         check_label(self.label)
         if not isinstance(self.settings, dict):
@@ -100,8 +106,13 @@ class Experiment:
                 f"unknown setting {unknown[0]!r} for task {self.task!r}, basis {self.basis!r} "
                 f"and learner {self.learner!r}; allowed: {', '.join(sorted(owners))}"
             )
-        json.dumps(self.settings)  # settings must be plain data: they go into config.json
-        self.build(0)  # every value checked by the classes themselves, before any run
+        check_depth(self.settings, "settings")  # plain data: they go into config.json
+        try:
+            json.dumps(self.settings, allow_nan=False)
+        except (TypeError, ValueError) as exc:
+            raise TypeError(f"settings must be plain JSON data ({exc})") from None
+        agent = self.build(0)  # every value checked by the classes themselves, before any run
+        object.__setattr__(self, "_resolved", _resolve(self, agent))
 
     @property
     def name(self) -> str:
@@ -137,16 +148,9 @@ class Experiment:
         return LEARNERS[self.learner](env, basis, seed=self.run_seed(run), **parts["learner"])
 
     def resolved_settings(self) -> dict[str, dict[str, Any]]:
-        """Every setting the runs use, defaults included: task, basis and learner."""
-        agent = self.build(0)
-        raw = agent.env.unwrapped
-        names = set(parameters(TASKS[self.task])) - {TIME_LIMIT}
-        task = {name: getattr(raw, name) for name in sorted(names)}
-        task.update(
-            env_id=ENV_IDS[self.task, self.variant], time_limit=agent.env.spec.max_episode_steps
-        )
-        learner = {name: getattr(agent, name) for name in agent.parameter_names()}
-        return {"task": task, "basis": agent.basis.get_params(), "learner": learner}
+        """Every setting the runs use, defaults included: task, basis and learner (as JSON
+        data: what config.json and a unit's seal record)."""
+        return json.loads(self._resolved)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -160,6 +164,23 @@ class Experiment:
             if name not in data:
                 raise ValueError(f"an experiment needs a {name}: one of {', '.join(registry)}")
         return cls(**data)
+
+
+def _resolve(exp: Experiment, agent: LinearAgent) -> str:
+    """``exp``'s resolved settings as JSON text, read off its built ``agent``."""
+    raw = agent.env.unwrapped
+    names = set(parameters(TASKS[exp.task])) - {TIME_LIMIT}
+    task = {name: getattr(raw, name) for name in sorted(names)}
+    task.update(env_id=ENV_IDS[exp.task, exp.variant], time_limit=agent.env.spec.max_episode_steps)
+    learner = {name: getattr(agent, name) for name in agent.parameter_names()}
+    return json.dumps({"task": task, "basis": agent.basis.get_params(), "learner": learner})
+
+
+def check_size(name: str, value: object, limit: int, how: str) -> int:
+    """A count of work in [1, limit], or an error naming the limit and how to go past it."""
+    if isinstance(value, int) and not isinstance(value, bool) and value > limit:
+        raise ValueError(f"{name} must be at most {limit:,} (got {value:,}): {how}")
+    return check_int(name, value, 1, limit)
 
 
 def check_label(label: object) -> str:
@@ -180,10 +201,13 @@ def check_workers(workers: object) -> int | None:
 
 
 def parse_value(text: str) -> Any:
-    """A ``--set`` value: JSON (numbers, true/false, null, lists, quoted strings), else a string."""
+    """A ``--set`` value: JSON (numbers, true/false, null, lists, quoted strings), else a
+    string; lists nested deeper than okbc accepts are refused."""
     try:
-        return json.loads(text)
-    except json.JSONDecodeError:
+        return parse_json(text, f"--set value {text:.40}")
+    except NestingError:
+        raise
+    except ValueError:
         return text
 
 

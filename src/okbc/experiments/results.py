@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import functools
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from okbc._io import read_json
 from okbc.envs import TASKS
 from okbc.experiments.config import Experiment
 from okbc.experiments.runner import collect
@@ -89,8 +89,8 @@ class Results:
 def load_results(folder: str | Path) -> Results:
     folder = Path(folder)
     try:
-        meta = json.loads((folder / "config.json").read_text())
+        meta = read_json(folder / "config.json")
         experiment = Experiment.from_dict(meta["experiment"])
-    except (OSError, json.JSONDecodeError, KeyError, TypeError) as exc:
+    except (OSError, ValueError, KeyError, TypeError) as exc:
         raise ValueError(f"{folder} is not an okbc experiment folder ({exc})") from exc
     return Results(experiment, collect(experiment, folder), folder, meta)

@@ -23,6 +23,7 @@ edited after its runs were written is refused.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import hashlib
 import io
@@ -32,14 +33,25 @@ import queue
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from concurrent.futures import FIRST_COMPLETED, wait
 from dataclasses import dataclass
 from pathlib import Path
 
+import filelock
 import numpy as np
 
 import okbc
-from okbc._io import atomic_write_text, remove_stale_temporaries
+from okbc._io import (
+    FileRefusedError,
+    atomic_write_text,
+    file_digest,
+    read_bytes,
+    read_json,
+    read_text,
+    remove_stale_temporaries,
+)
+from okbc._source import learning_code
 from okbc.agents import DivergenceError
 from okbc.agents.base import RECORD_KEYS
 from okbc.experiments import _pool
@@ -47,7 +59,7 @@ from okbc.experiments.config import Experiment, check_workers
 
 COLUMNS = ("run", *RECORD_KEYS)
 # Columns written as integers (``nan`` once a run has diverged); the rest as floats.
-_INTEGER_COLUMNS = frozenset({"run", "episode", "steps", "basis_size"})
+_INTEGER_COLUMNS = frozenset({"run", "episode", "steps", "truncated", "basis_size"})
 CHUNKS = 20  # progress reports per run
 
 
@@ -82,9 +94,10 @@ def checksum_file(out: Path, run: int) -> Path:
 
 
 def _digest(path: Path) -> str | None:
+    """The file's SHA-256, or None if it is missing or not a regular file."""
     try:
-        return hashlib.sha256(path.read_bytes()).hexdigest()
-    except OSError:
+        return file_digest(path)
+    except (OSError, FileRefusedError):
         return None
 
 
@@ -103,16 +116,28 @@ def write_checksums(out: Path, run: int, records: bytes) -> None:
     atomic_write_text(checksum_file(out, run), json.dumps(_digests(out, run, records)) + "\n")
 
 
+def _is_seal(sealed: object) -> bool:
+    """Whether ``sealed`` is what :func:`write_checksums` writes: three SHA-256 digests (the
+    agent's may be null: the run wrote no agent file)."""
+    if not isinstance(sealed, dict) or set(sealed) != {"csv", "agent", "config"}:
+        return False
+    return all(
+        (v is None and k == "agent") or (isinstance(v, str) and len(v) == 64) for k, v in
+        sealed.items()
+    )  # fmt: skip
+
+
 def sealed_run(out: Path, run: int, episodes: int) -> dict[str, np.ndarray] | None:
     """Run ``run``'s records if it is sealed and its files match the seal, else None (never
-    finished, or edited, truncated or deleted since). Raises if config.json changed after the
-    run was sealed: the folder no longer records what produced it."""
+    finished, a malformed seal, or edited, truncated, deleted or replaced by a special file
+    since). Raises if config.json changed after the run was sealed: the folder no longer
+    records what produced the runs."""
     try:
-        sealed = json.loads(checksum_file(out, run).read_text())
-        records = run_csv(out, run).read_bytes()
-    except (OSError, json.JSONDecodeError, UnicodeDecodeError):
+        sealed = read_json(checksum_file(out, run))
+        records = read_bytes(run_csv(out, run))
+    except (OSError, ValueError):
         return None
-    if not isinstance(sealed, dict) or set(sealed) != {"csv", "agent", "config"}:
+    if not _is_seal(sealed):
         return None
     now = _digests(out, run, records)
     if sealed["config"] != now["config"]:
@@ -123,13 +148,30 @@ def sealed_run(out: Path, run: int, episodes: int) -> dict[str, np.ndarray] | No
     return parse_run(records, episodes) if sealed == now else None
 
 
+# What a run's files may be found as, and what the command says of the runs it redoes.
+RUN_STATES = {
+    "done": None,
+    "missing": None,
+    "altered": "files are unfinished or do not match their checksums (edited, truncated, "
+    "deleted, or replaced by something that is not a regular file)",
+    "malformed": "seal file is not a seal okbc writes, so the run counts as unsealed",
+}
+
+
 def run_state(out: Path, run: int, episodes: int) -> str:
-    """ "done" (sealed and intact), "missing" (never started writing) or "altered" (files
-    changed since they were sealed, or a run stopped between its writes)."""
+    """A key of :data:`RUN_STATES`: "done" (sealed and intact), "missing" (never started
+    writing), "malformed" (a seal file okbc did not write) or "altered" (files changed since
+    they were sealed, or a run stopped between its writes)."""
     if sealed_run(out, run, episodes) is not None:
         return "done"
+    try:
+        seal = read_json(checksum_file(out, run))
+    except (OSError, ValueError):
+        seal = None
+    if seal is not None and not _is_seal(seal):
+        return "malformed"
     files = (run_csv(out, run), agent_file(out, run), checksum_file(out, run))
-    return "altered" if any(f.exists() for f in files) else "missing"
+    return "altered" if any(f.is_symlink() or f.exists() for f in files) else "missing"
 
 
 def parse_run(data: bytes, episodes: int) -> dict[str, np.ndarray] | None:
@@ -213,41 +255,57 @@ def execute_run(experiment: dict, run: int, out: str, progress=None) -> int:
 FOLDER_FILES = {"experiment": "config.json", "sweep": "sweep.json", "benchmark": "benchmark.json"}
 
 
-def claim_folder(out: Path, kind: str, content: dict, data: str, extra: dict | None = None) -> None:
+def claim_folder(
+    out: Path,
+    kind: str,
+    content: dict,
+    data: str,
+    extra: dict | None = None,
+    stale_seals: str | None = None,
+) -> list[str]:
     """Make ``out`` hold this ``kind`` (a key of :data:`FOLDER_FILES`) of ``content``: write
     its file (with ``extra`` beside the content), or check that the one there holds the same
-    content and extra, so that a re-run resumes it and anything else is refused, as is a folder
-    that holds another kind. Creates ``out/<data>`` and clears temporaries that a crash left."""
+    content, so that a re-run resumes it and anything else is refused, as is a folder that
+    holds another kind. Creates ``out/<data>`` and clears temporaries that a crash left.
+
+    An ``extra`` that differs (what the content resolves to, the code that ran it) means the
+    folder's results were made by other code or defaults: refused, or, given ``stale_seals``
+    (a pattern under ``out/<data>``), those seals are removed first, so that every result is
+    made again, and the file rewritten. Returns the keys of ``extra`` that differed."""
     path = out / FOLDER_FILES[kind]
     for other, name in FOLDER_FILES.items():
-        if other != kind and (out / name).exists():
+        if other != kind and ((out / name).exists() or (out / name).is_symlink()):
             raise ValueError(
                 f"{out} holds {name} ({other} results), so it cannot hold {kind} results; "
                 "choose another output folder"
             )
     content = json.loads(json.dumps(content))  # as it reads back
     extra = json.loads(json.dumps(extra or {}))
-    if path.exists():
+    changed: list[str] = []
+    if path.exists() or path.is_symlink():
         try:
-            record = json.loads(path.read_text())
+            record = read_json(path)
             stored = record[kind]
-        except (json.JSONDecodeError, KeyError, TypeError, UnicodeDecodeError) as exc:
-            raise ValueError(f"{path} is not an okbc {kind} file ({exc!r})") from exc
+        except (ValueError, KeyError, TypeError) as exc:
+            raise ValueError(f"{path} is not an okbc {kind} file ({exc})") from exc
         if not isinstance(stored, dict):
-            raise ValueError(f"{path} is not an okbc {kind} file: {kind} is {stored!r}")
+            raise ValueError(f"{path} is not an okbc {kind} file: {kind} is {stored!r:.80}")
         if stored != content:
-            changed = sorted(k for k in content if stored.get(k) != content[k])
+            differ = sorted(k for k in content if stored.get(k) != content[k])
             raise ValueError(
-                f"{out} holds a different {kind} (differs in {', '.join(changed)}); "
+                f"{out} holds a different {kind} (differs in {', '.join(differ)}); "
                 "choose another output folder or delete this one"
             )
         changed = sorted(k for k in extra if record.get(k) != extra[k])
-        if changed:
+        if changed and stale_seals is None:
             raise ValueError(
                 f"{path}'s {', '.join(changed)} differ from what this okbc resolves the same "
-                f"{kind} to (edited, or okbc's defaults changed); choose another output folder"
+                f"{kind} to (edited, or okbc's code or defaults changed); choose another "
+                "output folder"
             )
-    else:
+        for seal in (out / data).glob(stale_seals) if changed else ():
+            seal.unlink()  # first: a crash before the rewrite leaves unsealed results to redo
+    if changed or not path.exists():
         record = {
             kind: content,
             **extra,
@@ -258,6 +316,38 @@ def claim_folder(out: Path, kind: str, content: dict, data: str, extra: dict | N
     (out / data).mkdir(parents=True, exist_ok=True)
     remove_stale_temporaries(out)
     remove_stale_temporaries(out / data)
+    return changed
+
+
+LOCK_FILE, HOLDER_FILE = ".okbc.lock", ".okbc.pid"
+
+
+class FolderInUseError(OSError):
+    """Another process holds the results folder."""
+
+
+@contextlib.contextmanager
+def hold_folders(folders: list[Path]) -> Iterator[None]:
+    """Hold each results folder for this process alone (an OS lock on ``.okbc.lock``,
+    released when the process ends, however it ends: a killed holder blocks no one), or a
+    :class:`FolderInUseError` at once naming the process that holds one."""
+    with contextlib.ExitStack() as stack:
+        for folder in folders:
+            folder.mkdir(parents=True, exist_ok=True)
+            lock = filelock.FileLock(folder / LOCK_FILE, timeout=0, thread_local=False)
+            try:
+                stack.enter_context(lock)
+            except filelock.Timeout:
+                try:
+                    holder = read_text(folder / HOLDER_FILE, 64).strip()
+                except (OSError, ValueError):
+                    holder = "unknown"
+                raise FolderInUseError(
+                    f"{folder} is in use by process {holder} (another okbc command writing "
+                    "results there); wait for it to end, or choose another output folder"
+                ) from None
+            atomic_write_text(folder / HOLDER_FILE, f"{os.getpid()}\n")
+        yield
 
 
 @dataclass
@@ -333,19 +423,28 @@ def run_experiments(
     everything in this process. Returns each experiment's records, in order.
     """
     check_workers(workers)  # before anything is written
+    with hold_folders([Path(out) for _, out in jobs]):
+        return _run_experiments(jobs, workers, stream, name)
+
+
+def _run_experiments(jobs, workers, stream, name) -> list[dict[str, np.ndarray]]:
     for exp, out in jobs:
-        resolved = {"resolved_settings": exp.resolved_settings()}
-        claim_folder(Path(out), "experiment", exp.to_dict(), "runs", resolved)
+        made_by = {"resolved_settings": exp.resolved_settings(), "code": learning_code()}
+        changed = claim_folder(
+            Path(out), "experiment", exp.to_dict(), "runs", made_by, "run-*.sha256"
+        )
+        if changed:
+            print(
+                f"{out}: its runs were made by other okbc code or defaults (config.json's "
+                f"{' and '.join(changed)} differ); running them all again",
+                file=stream,
+            )
     pending = []
     for exp, out in jobs:
         for run in range(exp.runs):
             state = run_state(Path(out), run, exp.episodes)
-            if state == "altered":
-                print(
-                    f"{out}: run {run}'s files are unfinished or do not match their checksums "
-                    "(edited, truncated or deleted); running it again",
-                    file=stream,
-                )
+            if RUN_STATES[state] is not None:
+                print(f"{out}: run {run}'s {RUN_STATES[state]}; running it again", file=stream)
             if state != "done":
                 pending.append((exp, Path(out), run))
     total_runs = sum(exp.runs for exp, _ in jobs)
@@ -362,7 +461,7 @@ def run_experiments(
     results = []
     for exp, out in jobs:
         records = collect(exp, Path(out))
-        text = "".join(run_csv(Path(out), r).read_text().split("\n", 1)[1] for r in range(exp.runs))
+        text = "".join(read_text(run_csv(Path(out), r)).split("\n", 1)[1] for r in range(exp.runs))
         atomic_write_text(Path(out) / "episodes.csv", ",".join(COLUMNS) + "\n" + text)
         results.append(records)
     return results

@@ -40,23 +40,31 @@ import hashlib
 import io
 import itertools
 import json
+import math
 import os
 import sys
-import tomllib
 from concurrent.futures import FIRST_COMPLETED, wait
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from okbc._io import atomic_write_text
+from okbc._io import atomic_write_text, check_depth, read_bytes, read_json, read_toml
+from okbc._source import learning_code
 from okbc.experiments._pool import worker_pool
-from okbc.experiments.config import Experiment, check_workers, setting_defaults
+from okbc.experiments.config import (
+    MAX_RUNS,
+    Experiment,
+    check_size,
+    check_workers,
+    setting_defaults,
+)
 from okbc.experiments.results import failure_steps
 from okbc.experiments.runner import (
     COLUMNS,
     Progress,
     claim_folder,
+    hold_folders,
     learn_run,
     parse_run,
     records_csv,
@@ -65,6 +73,10 @@ from okbc.experiments.statistics import impute_failures, mean_interval
 from okbc.validation import check_keys
 
 FINAL_EPISODES = 10
+# The largest sweep okbc accepts: validating it builds every setting once, and resuming it
+# looks at every unit's files. Beyond these, split the sweep into several files and folders.
+MAX_SETTINGS = 10_000
+MAX_UNITS = 100_000
 DASK_MISSING = "the Dask backend needs dask.distributed: pip install 'okbc[dask]'"
 
 
@@ -106,25 +118,38 @@ class Sweep:
             raise TypeError(f"settings must be a table, got {self.base['settings']!r}")
         if any(not isinstance(p, dict) or not p for p in self.points):
             raise ValueError(f"every [[points]] entry needs settings, got {self.points!r}")
-        if isinstance(self.seeds, bool) or not isinstance(self.seeds, int) or self.seeds < 1:
-            raise ValueError(f"seeds must be an int >= 1, got {self.seeds!r}")
+        check_size("seeds", self.seeds, MAX_RUNS, "split the seeds over sweeps with other seeds")
         for name, values in self.grid.items():
             if not isinstance(values, list) or not values:
                 raise ValueError(
-                    f"grid setting {name!r} needs a non-empty list of values, got {values!r}"
+                    f"grid setting {name!r} needs a non-empty list of values, got {values!r:.80}"
                 )
         if not self.grid and not self.points:
             raise ValueError("the sweep is empty: give a [grid] of settings and/or [[points]]")
         if "runs" in self.base:
             raise ValueError("a sweep's base experiment takes no 'runs': set 'seeds' instead")
-        self.units()  # every setting validated by building its experiment
-        seen: list[dict] = []
+        check_depth(self.to_dict(), "the sweep")
+        count = math.prod(len(values) for values in self.grid.values()) if self.grid else 0
+        count += len(self.points)
+        split = "split it into several sweeps (files and folders)"
+        if count > MAX_SETTINGS:
+            raise ValueError(
+                f"the sweep has {count:,} settings, more than {MAX_SETTINGS:,}: {split}"
+            )
+        if count * self.seeds > MAX_UNITS:
+            raise ValueError(
+                f"the sweep has {count:,} settings x {self.seeds:,} seeds = "
+                f"{count * self.seeds:,} units, more than {MAX_UNITS:,}: {split}"
+            )
+        seen: set = set()
         for setting in self.settings():
-            if setting in seen:  # == on values: 1 and 1.0 are the same setting
+            key = _comparable(setting)  # == on values: 1 and 1.0 are the same setting
+            if key in seen:
                 raise ValueError(
                     f"the sweep lists the same setting twice: {setting}; remove the repeats"
                 )
-            seen.append(setting)
+            seen.add(key)
+        object.__setattr__(self, "_units", self._build_units())  # every setting validated
 
     @property
     def swept(self) -> list[str]:
@@ -146,6 +171,10 @@ class Sweep:
         return combos + [dict(p) for p in self.points]
 
     def units(self) -> list[Unit]:
+        """Every (setting, seed) unit, in order (built once, when the sweep was checked)."""
+        return list(self._units)
+
+    def _build_units(self) -> list[Unit]:
         base_settings = self.base.get("settings", {})
         units = []
         for setting in self.settings():
@@ -165,8 +194,22 @@ class Sweep:
         return cls(**data)
 
 
+def _comparable(value: Any) -> Any:
+    """``value`` as hashable data that compares as ``value`` does (lists as tuples, tables as
+    sorted items), so that repeats are found in one pass."""
+    if isinstance(value, dict):
+        return tuple(sorted((k, _comparable(v)) for k, v in value.items()))
+    if isinstance(value, list):
+        return ("list", *(_comparable(v) for v in value))
+    return value
+
+
 def load_sweep(path: str | os.PathLike) -> Sweep:
-    return Sweep.from_dict(tomllib.loads(Path(path).read_text()))
+    data = read_toml(path)
+    try:
+        return Sweep.from_dict(data)
+    except (TypeError, ValueError) as exc:
+        raise type(exc)(f"{path}: {exc}") from None
 
 
 def learn_unit(experiment: dict, run: int) -> str:
@@ -187,32 +230,66 @@ def _sha256(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
+def made_by(unit: Unit) -> dict[str, Any]:
+    """What a unit's results depend on beyond its content: the settings it resolves to
+    (defaults included) and the code that learns (:func:`okbc._source.learning_code`)."""
+    return {"resolved_settings": unit.experiment.resolved_settings(), "code": learning_code()}
+
+
 def _save(out: Path, unit: Unit, text: str) -> None:
-    """The records, then the seal: the unit's content and the records' digest."""
+    """The records, then the seal: the unit's content, what made it and the records' digest."""
     atomic_write_text(unit_csv(out, unit), text)
-    seal = {**unit.content, "csv_sha256": _sha256(text.encode())}
+    seal = {**unit.content, **made_by(unit), "csv_sha256": _sha256(text.encode())}
     atomic_write_text(unit_json(out, unit), json.dumps(seal, indent=2) + "\n")
 
 
-def read_unit(out: Path, unit: Unit) -> dict[str, np.ndarray] | None:
-    """A finished unit's records, or None unless it is sealed and its CSV matches the seal."""
+def _unit_files(out: Path, unit: Unit) -> tuple[Any, bytes] | None:
+    """A unit's seal (parsed) and its CSV's bytes, or None if either is missing or unreadable
+    (not a regular file, too large, not JSON)."""
     try:
-        seal = json.loads(unit_json(out, unit).read_text())
-        data = unit_csv(out, unit).read_bytes()
-    except (OSError, json.JSONDecodeError, UnicodeDecodeError):
+        return read_json(unit_json(out, unit)), read_bytes(unit_csv(out, unit))
+    except (OSError, ValueError):
         return None
-    if seal != {**unit.content, "csv_sha256": _sha256(data)}:
+
+
+def read_unit(out: Path, unit: Unit) -> dict[str, np.ndarray] | None:
+    """A finished unit's records, or None unless it is sealed, made by this code with these
+    resolved settings, and its CSV matches the seal."""
+    files = _unit_files(out, unit)
+    if files is None:
+        return None
+    seal, data = files
+    if seal != {**unit.content, **made_by(unit), "csv_sha256": _sha256(data)}:
         return None
     return parse_run(data, unit.experiment.episodes)
 
 
+# What a unit's files may be found as, and what the command says of the units it redoes.
+UNIT_STATES = {
+    "done": None,
+    "missing": None,
+    "stale": "were made by other okbc code or with other defaults (their seals' code or "
+    "resolved settings differ)",
+    "altered": "have files that are unfinished or do not match their checksums (edited, "
+    "truncated, deleted, or replaced by something that is not a regular file)",
+}
+
+
 def unit_state(out: Path, unit: Unit) -> str:
-    """ "done" (sealed, intact, whole), "missing" (never finished) or "altered" (a file was
-    edited, truncated or deleted, or the run stopped between the two writes)."""
+    """A key of :data:`UNIT_STATES`: "done" (sealed, intact, whole, made by this code),
+    "missing" (never finished), "stale" (intact but made by other code or defaults) or
+    "altered" (a file was edited, truncated or deleted, or the run stopped between the two
+    writes)."""
     if read_unit(out, unit) is not None:
         return "done"
-    files = (unit_csv(out, unit), unit_json(out, unit))
-    return "altered" if any(f.exists() for f in files) else "missing"
+    files = _unit_files(out, unit)
+    if files is not None:
+        seal, data = files
+        mine = {**unit.content, "csv_sha256": _sha256(data)}
+        if isinstance(seal, dict) and all(seal.get(k) == v for k, v in mine.items()):
+            return "stale"
+    paths = (unit_csv(out, unit), unit_json(out, unit))
+    return "altered" if any(p.exists() or p.is_symlink() for p in paths) else "missing"
 
 
 def run_sweep(
@@ -225,9 +302,10 @@ def run_sweep(
     """Run (or finish) ``sweep`` into ``out``; returns the path of summary.csv."""
     out = Path(out)
     check_backend(workers, scheduler)  # before anything is written
-    claim_folder(out, "sweep", sweep.to_dict(), "units")
-    run_units(sweep.units(), out, workers, scheduler, stream)
-    return write_summary(sweep, out)
+    with hold_folders([out]):
+        claim_folder(out, "sweep", sweep.to_dict(), "units")
+        run_units(sweep.units(), out, workers, scheduler, stream)
+        return write_summary(sweep, out)
 
 
 def check_backend(workers: int | None, scheduler: str | None) -> None:
@@ -252,13 +330,9 @@ def run_units(
     states = [unit_state(out, u) for u in units]
     finished = [state == "done" for state in states]
     pending = [u for u, f in zip(units, finished, strict=True) if not f]
-    altered = states.count("altered")
-    if altered:
-        print(
-            f"{out}: {altered} units have files that are unfinished or do not match their "
-            "checksums (edited, truncated or deleted); running them again",
-            file=stream,
-        )
+    for state, why in UNIT_STATES.items():
+        if why is not None and states.count(state):
+            print(f"{out}: {states.count(state)} units {why}; running them again", file=stream)
     progress = Progress(name, len(units), sum(u.experiment.episodes for u in units), stream)
     done = [u.experiment.episodes for u, f in zip(units, finished, strict=True) if f]
     progress.update(episodes=sum(done), runs=len(done))
@@ -376,7 +450,10 @@ def write_summary(sweep: Sweep, out: Path) -> Path:
 
 def load_sweep_folder(folder: str | os.PathLike) -> tuple[Sweep, list[dict[str, Any]]]:
     folder = Path(folder)
-    sweep = Sweep.from_dict(json.loads((folder / "sweep.json").read_text())["sweep"])
+    try:
+        sweep = Sweep.from_dict(read_json(folder / "sweep.json")["sweep"])
+    except (KeyError, TypeError) as exc:
+        raise ValueError(f"{folder / 'sweep.json'} is not an okbc sweep file ({exc!r})") from exc
     return sweep, unit_scores(sweep, folder)
 
 

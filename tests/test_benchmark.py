@@ -236,5 +236,5 @@ def test_time_limit_replaces_the_registered_one_on_both_paths():
     steps = compiled.learn(1)["steps"][0]
     assert steps > 200  # Gymnasium's own limit would have stopped it at 200
     assert generic.learn(1)["steps"][0] == steps
-    with pytest.raises(ValueError, match="time_limit must be an int >= 1, got 0"):
+    with pytest.raises(ValueError, match=r"time_limit must be an int >= 1 and < 2\*\*63, got 0"):
         Experiment(task="mountain_car", basis="fourier", settings={"time_limit": 0})

@@ -345,9 +345,8 @@ def test_numpy_integer_actions_are_accepted():
 
 @pytest.mark.parametrize("max_steps", [0, -5])
 def test_non_positive_step_cap_is_refused(max_steps):
-    with pytest.raises(
-        ValueError, match=f"max_steps must be a positive int or None, got {max_steps}"
-    ):
+    message = rf"max_steps must be a positive int below 2\*\*63 or None, got {max_steps}"
+    with pytest.raises(ValueError, match=message):
         CartPole(variant="rlglue", max_steps=max_steps)
     with pytest.raises(TypeError, match="max_steps must be a positive int"):
         CartPole(max_steps=2.5)

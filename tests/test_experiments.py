@@ -174,7 +174,7 @@ def test_killed_run_resumes_to_the_uninterrupted_result(tmp_path):
         (["--task", "acrobot", "--set", "alpha=fast"], "alpha must be a number, got 'fast'"),
         (["--task", "acrobot", "--set", "k_min=2"], r"k_min must be in \(0, 1\], got 2"),
         (["--task", "acrobot", "--set", "max_steps=0"], "max_steps must be a positive int"),
-        (["--task", "acrobot", "--episodes", "0"], "episodes must be an int >= 1 and <= 100,000, got 0"),
+        (["--task", "acrobot", "--episodes", "0"], "episodes must be an int >= 1 and <= 100,000"),
         (["--task", "acrobot", "--set", "sigma0"], "--set takes name=value"),
         (
             ["--task", "cartpole", "--variant", "gymnasium", "--set", "state_bounds=[[0,1]]"],

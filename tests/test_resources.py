@@ -15,6 +15,7 @@ from okbc.agents import OnlineLSPI, SarsaLambda
 from okbc.bases import RBF, Fourier, KernelClustering, TileCoding
 from okbc.bases.base import MAX_FEATURES
 from okbc.experiments import Experiment
+from okbc.experiments.config import MAX_RUNS
 
 
 def bind(basis, dims: int, actions: int = 3):
@@ -56,8 +57,8 @@ def test_run_seeds_are_the_spawned_children_and_cheap_for_many_runs():
     exp = Experiment(task="mountain_car", basis="fourier", runs=5, seed=9)
     children = np.random.SeedSequence(9).spawn(5)
     assert [exp.run_seed(r) for r in range(5)] == [int(c.generate_state(1)[0]) for c in children]
-    many = Experiment(task="mountain_car", basis="fourier", runs=10**8, seed=9)
-    assert many.run_seed(3) == exp.run_seed(3)  # spawning 10^8 children first took minutes
+    many = Experiment(task="mountain_car", basis="fourier", runs=MAX_RUNS, seed=9)
+    assert many.run_seed(3) == exp.run_seed(3)  # spawned directly, not after all the others
 
 
 def test_a_clustering_that_creates_a_cluster_per_step_is_warned_of_once():

@@ -99,7 +99,10 @@ class AgentArchive:
         text = self._read("meta", ((), None))
         if text.dtype.kind != "U":
             raise self.error(f"meta must be text, got {text.dtype}")
-        meta = _io.parse_json(str(text), f"{self.path}: meta")
+        try:
+            meta = _io.parse_json(str(text), "meta")
+        except ValueError as exc:
+            raise self.error(str(exc)) from None
         if not isinstance(meta, dict) or meta.get("format") != FILE_FORMAT:
             raise AgentFileError(
                 f"{self.path} is not an okbc agent file (expected format {FILE_FORMAT})"

@@ -171,7 +171,7 @@ def check_widths(name: str, value) -> None:
         widths = np.atleast_1d(np.asarray(value, dtype=np.float64))
     except (TypeError, ValueError, OverflowError):
         widths = np.array([np.nan])
-    if widths.ndim != 1 or widths.size == 0 or not np.all(np.isfinite(widths)):
+    if widths.ndim != 1 or not widths.size or not np.all(np.isfinite(widths) & (widths > 0)):
         raise ValueError(f"{name} must be a positive number or a list of them, got {value!r:.80}")
     if not np.all((widths >= MIN_WIDTH) & (widths <= MAX_WIDTH)):
         raise ValueError(

@@ -51,8 +51,6 @@ PATHS = ("auto", "compiled", "generic")
 # The longest episode learn() runs unless told otherwise: an env with no time limit of its own
 # would otherwise never end (the record's "truncated" says where the cap cut one).
 MAX_EPISODE_STEPS = 100_000
-# The kernels count steps in int64.
-INT64_MAX = np.iinfo(np.int64).max
 # Each episode's record, by name: the learn() dict, the run CSVs and the figures use these keys.
 RECORD_KEYS = ("episode", *K.EPISODE_RECORD.names, "basis_size", "seconds")
 # Constructor arguments that are not settings of the learner.
@@ -238,8 +236,8 @@ class LinearAgent:
         that never ends runs for ever.
         """
         check_int("episodes", episodes, 1)
-        cap = None if max_episode_steps is None else check_int(
-            "max_episode_steps", max_episode_steps, 1)  # fmt: skip
+        if max_episode_steps is not None:
+            check_int("max_episode_steps", max_episode_steps, 1)
         if self.env is None:
             raise RuntimeError("this agent has no environment: pass env= to load()")
         if callback is not None and not callable(callback):
@@ -252,7 +250,7 @@ class LinearAgent:
             obs = self._reset()
             record = np.zeros(1, dtype=K.EPISODE_RECORD)
             run = self._compiled_episode if self._compiled is not None else self._generic_episode
-            diverged = run(obs, settings, record, cap)
+            diverged = run(obs, settings, record, max_episode_steps)
             if not diverged and not np.isfinite(self.w[: self.basis.n_features]).all():
                 diverged = True
             if diverged:
@@ -515,7 +513,10 @@ class LinearAgent:
         the others are fixed (the state's dimensions, the actions)."""
         b, start = self.basis, self.basis.capacity
         fresh = self._file_arrays(b.state, start)
-        doubled = self._file_arrays(b.kernels.grow(b.state, 2 * start), 2 * start)
+        grows = b.max_features > start  # else the capacity never changes: nothing to probe
+        doubled = (
+            self._file_arrays(b.kernels.grow(b.state, 2 * start), 2 * start) if grows else fresh
+        )
 
         def layout(capacity: int) -> _file.Layout:
             shapes = {}

@@ -108,7 +108,7 @@ class Experiment:
             )
         check_depth(self.settings, "settings")  # plain data: they go into config.json
         try:
-            json.dumps(self.settings, allow_nan=False)
+            json.dumps(self.settings)
         except (TypeError, ValueError) as exc:
             raise TypeError(f"settings must be plain JSON data ({exc})") from None
         agent = self.build(0)  # every value checked by the classes themselves, before any run

@@ -121,10 +121,8 @@ def _is_seal(sealed: object) -> bool:
     agent's may be null: the run wrote no agent file)."""
     if not isinstance(sealed, dict) or set(sealed) != {"csv", "agent", "config"}:
         return False
-    return all(
-        (v is None and k == "agent") or (isinstance(v, str) and len(v) == 64) for k, v in
-        sealed.items()
-    )  # fmt: skip
+    digests = [v for k, v in sealed.items() if not (k == "agent" and v is None)]
+    return all(isinstance(v, str) and len(v) == 64 for v in digests)
 
 
 def sealed_run(out: Path, run: int, episodes: int) -> dict[str, np.ndarray] | None:

@@ -9,22 +9,20 @@ import re
 import sys
 from pathlib import Path
 
-from okbc import figures
+# Only what parsing needs is imported here; each command imports the rest (scipy, matplotlib,
+# the runner), so that `okbc --help` and argument errors answer at once.
 from okbc._io import read_toml
 from okbc.agents import LEARNERS
 from okbc.bases import BASES
 from okbc.envs import ENV_IDS, RLGLUE_MAX_STEPS, TASKS, VARIANTS
-from okbc.experiments import Experiment, load_results, run_experiment
 from okbc.experiments.config import (
     DEFAULT_LEARNER,
     TIME_LIMIT,
     TIME_LIMIT_HELP,
+    Experiment,
     parameters,
     parse_assignments,
 )
-from okbc.experiments.results import Results
-from okbc.experiments.runner import agent_file
-from okbc.experiments.sweep import load_sweep, load_sweep_folder, run_sweep, sensitivity_table
 from okbc.validation import check_int
 
 # The experiment's fields that a config file or a flag may set (settings go in [settings]).
@@ -37,6 +35,12 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.command(args)
     except (ValueError, TypeError, OSError, ImportError) as exc:
+        parser.exit(2, f"okbc: error: {exc}\n")
+    except RuntimeError as exc:
+        from okbc.experiments.runner import UnfinishedResultsError
+
+        if not isinstance(exc, UnfinishedResultsError):
+            raise
         parser.exit(2, f"okbc: error: {exc}\n")
     except KeyboardInterrupt:
         parser.exit(130, INTERRUPTED)
@@ -196,6 +200,10 @@ def experiment_from_args(args: argparse.Namespace) -> Experiment:
 
 def cmd_run(args: argparse.Namespace) -> int:
     exp = experiment_from_args(args)  # refused here, before any work, if anything is off
+    from okbc.experiments.results import Results
+    from okbc.experiments.runner import run_experiment
+    from okbc.experiments.sweep import FINAL_EPISODES
+
     out = args.out or Path("results") / exp.name
     result = Results(exp, run_experiment(exp, out, args.workers), out, {})  # no second read
     steps = result.scored()  # a diverged run's missing episodes count as failures
@@ -205,14 +213,17 @@ def cmd_run(args: argparse.Namespace) -> int:
         if result.diverged_runs
         else ""
     )
+    window = min(FINAL_EPISODES, exp.episodes)
     print(
-        f"{exp.name}: mean steps per episode {steps.mean():,.1f}, last 10 episodes "
-        f"{steps[:, -10:].mean():,.1f} over {steps.shape[0]} runs{diverged}; results in {out}"
+        f"{exp.name}: mean steps per episode {steps.mean():,.1f}, last {window} episodes "
+        f"{steps[:, -window:].mean():,.1f} over {steps.shape[0]} runs{diverged}; results in {out}"
     )
     return 0
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
+    from okbc.experiments.sweep import load_sweep, run_sweep
+
     sweep = load_sweep(args.config)  # refused here, before any work, if anything is off
     out = args.out or Path("results") / args.config.stem
     summary = run_sweep(sweep, out, args.workers, args.scheduler)
@@ -221,9 +232,13 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def plot_sweep(folder: Path, out: Path) -> list[Path]:
+    from okbc import figures
+    from okbc.experiments.sweep import FINAL_EPISODES, load_sweep_folder, sensitivity_table
+
     sweep, rows = load_sweep_folder(folder)
     written = []
-    for score, what in (("mean_steps", "all episodes"), ("final_steps", "last 10 episodes")):
+    final = f"last {min(FINAL_EPISODES, sweep.units()[0].experiment.episodes)} episodes"
+    for score, what in (("mean_steps", "all episodes"), ("final_steps", final)):
         table = sensitivity_table(sweep, rows, score)
         written += figures.sensitivity(
             table,
@@ -235,6 +250,10 @@ def plot_sweep(folder: Path, out: Path) -> list[Path]:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
+    from okbc import figures
+    from okbc.experiments.results import load_results
+    from okbc.experiments.runner import agent_file
+
     check_int("--smooth", args.smooth, 1)
     out = args.out or args.folders[0] / "figures"
     sweeps = [f for f in args.folders if (f / "sweep.json").exists()]

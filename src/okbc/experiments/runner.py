@@ -317,6 +317,10 @@ def claim_folder(
     return changed
 
 
+class UnfinishedResultsError(RuntimeError):
+    """A results folder read back before all of its runs or units were finished and sealed."""
+
+
 LOCK_FILE, HOLDER_FILE = ".okbc.lock", ".okbc.pid"
 
 
@@ -511,8 +515,9 @@ def collect(exp: Experiment, out: Path) -> dict[str, np.ndarray]:
     runs = [sealed_run(out, r, exp.episodes) for r in range(exp.runs)]
     missing = [r for r, records in enumerate(runs) if records is None]
     if missing:
-        raise RuntimeError(
+        raise UnfinishedResultsError(
             f"{out}: runs {missing} have no complete results, or their files do not match "
-            "their checksums; run the same experiment again to redo them"
+            "their checksums; finish them by running the command that made the folder again "
+            f"(okbc run ... --out {out}; its experiment is in {out / 'config.json'})"
         )
     return {c: np.stack([records[c] for records in runs]) for c in COLUMNS}

@@ -63,6 +63,7 @@ from okbc.experiments.results import failure_steps
 from okbc.experiments.runner import (
     COLUMNS,
     Progress,
+    UnfinishedResultsError,
     claim_folder,
     hold_folders,
     learn_run,
@@ -412,10 +413,14 @@ def unit_scores(sweep: Sweep, out: Path) -> list[dict[str, Any]]:
     failures: dict[int, float] = {}
     first = units[0].experiment
     defaults = setting_defaults(first.task, first.basis, first.learner)
-    for unit in units:
-        records = read_unit(out, unit)
-        if records is None:
-            raise RuntimeError(f"{out}: unit {unit.id} has no complete results; run it again")
+    found = [read_unit(out, u) for u in units]
+    unfinished = [u.id for u, records in zip(units, found, strict=True) if records is None]
+    if unfinished:
+        raise UnfinishedResultsError(
+            f"{out}: {len(unfinished)} of {len(units)} units have no complete results (the first: "
+            f"{unfinished[0]}); finish them by running okbc sweep again with --out {out}"
+        )
+    for unit, records in zip(units, found, strict=True):
         settings = unit.experiment.settings
         exp = unit.experiment  # one object per setting, shared by its seeds' units
         if id(exp) not in failures:

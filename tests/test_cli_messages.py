@@ -1,0 +1,46 @@
+"""What the command line says: one line for a folder it cannot read yet, the real window of the
+"last episodes" it reports."""
+
+from __future__ import annotations
+
+import io
+
+import pytest
+
+from okbc.cli import main
+from okbc.experiments import Experiment, run_experiment
+from okbc.experiments.runner import checksum_file
+
+
+def test_plotting_an_unfinished_folder_is_one_line_saying_how_to_finish_it(tmp_path, capsys):
+    out = tmp_path / "exp"
+    exp = Experiment(
+        task="mountain_car", basis="fourier", episodes=2, runs=2, settings={"max_steps": 100}
+    )
+    run_experiment(exp, out, workers=1, stream=io.StringIO())
+    checksum_file(out, 1).unlink()
+    with pytest.raises(SystemExit) as exit_info:
+        main(["plot", str(out)])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1  # before: a 20-line RuntimeError traceback
+    assert "runs [1] have no complete results" in err and f"--out {out}" in err
+
+
+@pytest.mark.parametrize("episodes", [3, 12])
+def test_run_reports_the_window_it_averaged(tmp_path, capsys, episodes):
+    args = ["run", "--task", "mountain_car", "--basis", "fourier", "--set", "max_steps=100"]
+    main(
+        [
+            *args,
+            "--episodes",
+            str(episodes),
+            "--runs",
+            "1",
+            "--workers",
+            "1",
+            "--out",
+            str(tmp_path / "r"),
+        ]
+    )
+    assert f"last {min(episodes, 10)} episodes" in capsys.readouterr().out

@@ -15,12 +15,13 @@ correctness.
 
 from __future__ import annotations
 
-import warnings
 from pathlib import Path
 
 import numba
 from numba.core import sigutils
 from numba.core.caching import FunctionCache
+
+from okbc._warn import warn
 
 
 class CacheRepairWarning(RuntimeWarning):
@@ -56,11 +57,10 @@ class RepairingCache(FunctionCache):
         for path in index.parent.glob(f"{stem}.*"):
             if path.suffix in (".nbi", ".nbc"):
                 path.unlink(missing_ok=True)
-        warnings.warn(
+        warn(
             f"okbc's compile cache entry for {self._py_func.__qualname__} in {index.parent} "
             f"was broken ({why:.200}); it was removed and the function is compiled again",
             CacheRepairWarning,
-            stacklevel=2,
         )
 
 

@@ -101,6 +101,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--label", help="the method's name in figures")
     run.add_argument("--out", type=Path, help="results folder (default: results/<name>)")
     run.add_argument("--workers", type=int, help="processes (default: all cores)")
+    _quiet(run)
     run.set_defaults(command=cmd_run)
 
     plot = commands.add_parser(
@@ -157,6 +158,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="tcp://HOST:PORT",
         help="run the units on this Dask scheduler (pip install 'okbc[dask]')",
     )
+    _quiet(sweep)
     sweep.set_defaults(command=cmd_sweep)
 
     info = commands.add_parser(
@@ -175,7 +177,19 @@ def _study(commands, name: str, help: str, description: str, report: str):
         "--report", type=Path, help=f"where {report} and figures/ go (default: --out)"
     )
     study.add_argument("--workers", type=int, help="local processes (default: all cores)")
+    _quiet(study)
     return study
+
+
+def _quiet(command) -> None:
+    command.add_argument(
+        "--quiet", action="store_true", help="no progress display (errors and results only)"
+    )
+
+
+def _stream(args: argparse.Namespace):
+    """Where progress goes: stderr, or nowhere with --quiet."""
+    return None if args.quiet else sys.stderr
 
 
 def experiment_from_args(args: argparse.Namespace) -> Experiment:
@@ -205,7 +219,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     from okbc.experiments.sweep import FINAL_EPISODES
 
     out = args.out or Path("results") / exp.name
-    result = Results(exp, run_experiment(exp, out, args.workers), out, {})  # no second read
+    records = run_experiment(exp, out, args.workers, _stream(args))
+    result = Results(exp, records, out, {})  # no second read
     steps = result.scored()  # a diverged run's missing episodes count as failures
     diverged = (
         f"; {result.diverged_runs} of {steps.shape[0]} runs diverged (counted as failures "
@@ -226,7 +241,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
     sweep = load_sweep(args.config)  # refused here, before any work, if anything is off
     out = args.out or Path("results") / args.config.stem
-    summary = run_sweep(sweep, out, args.workers, args.scheduler)
+    summary = run_sweep(sweep, out, args.workers, args.scheduler, _stream(args))
     print(f"{len(sweep.units())} units done; summary in {summary}")
     return 0
 
@@ -277,7 +292,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     from okbc.experiments.reproduce import reproduce
 
     out = args.out or Path("results") / ("reproduce-full" if args.full else "reproduce")
-    reproduce(out, args.report, full=args.full, workers=args.workers)
+    reproduce(out, args.report, full=args.full, workers=args.workers, stream=_stream(args))
     return 0
 
 
@@ -285,7 +300,7 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
     from okbc.experiments.benchmark import benchmark
 
     out = args.out or Path("results") / ("benchmark-full" if args.full else "benchmark")
-    benchmark(out, args.report, args.full, args.workers, args.scheduler)
+    benchmark(out, args.report, args.full, args.workers, args.scheduler, _stream(args))
     return 0
 
 

@@ -28,7 +28,6 @@ import inspect
 import json
 import os
 import time
-import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, ClassVar
@@ -37,9 +36,11 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 from gymnasium.wrappers import OrderEnforcing, PassiveEnvChecker, TimeLimit
+from tqdm import tqdm
 
 from okbc import _rng
 from okbc._io import atomic_savez
+from okbc._warn import warn
 from okbc.agents import _file
 from okbc.agents import _kernels as K
 from okbc.bases import BASES, Basis
@@ -222,6 +223,7 @@ class LinearAgent:
         episodes: int,
         callback: Callback | None = None,
         max_episode_steps: int | None = MAX_EPISODE_STEPS,
+        progress_bar: bool = False,
     ) -> dict[str, np.ndarray]:
         """Run up to ``episodes`` learning episodes; returns per-episode arrays.
 
@@ -233,7 +235,8 @@ class LinearAgent:
         there, as in Stable-Baselines3. ``max_episode_steps`` cuts an episode that is still
         running after that many steps (a truncation, as a ``TimeLimit`` would; the env's own
         limit applies too when it is shorter); ``None``: no cap beyond the env's own, so an env
-        that never ends runs for ever.
+        that never ends runs for ever. ``progress_bar`` shows a tqdm bar over the episodes, as
+        in Stable-Baselines3.
         """
         check_int("episodes", episodes, 1)
         if max_episode_steps is not None:
@@ -242,6 +245,11 @@ class LinearAgent:
             raise RuntimeError("this agent has no environment: pass env= to load()")
         if callback is not None and not callable(callback):
             raise TypeError(f"callback must be callable(record, agent), got {callback!r}")
+        check_bool("progress_bar", progress_bar)
+        with tqdm(total=episodes, unit="episode", disable=not progress_bar) as bar:
+            return self._learn(episodes, callback, max_episode_steps, bar)
+
+    def _learn(self, episodes, callback, max_episode_steps, bar) -> dict[str, np.ndarray]:
         settings = self.settings
         records: dict[str, list] = {k: [] for k in RECORD_KEYS}
         for _ in range(episodes):
@@ -271,6 +279,8 @@ class LinearAgent:
             for key in RECORD_KEYS:
                 records[key].append(row[key])
             self.episodes_done += 1
+            bar.set_postfix(steps=row["steps"], features=row["basis_size"], refresh=False)
+            bar.update()
             self._warn_of_growth(row["steps"])
             if callback is not None and callback(row, self) is False:
                 break
@@ -281,7 +291,7 @@ class LinearAgent:
         warning = self.basis.growth_warning(self._steps_learned)
         if warning is not None and not self._growth_warned:
             self._growth_warned = True
-            warnings.warn(warning, RuntimeWarning, stacklevel=3)
+            warn(warning)
 
     def _reset(self) -> np.ndarray:
         if self._env_seeded:

@@ -38,13 +38,16 @@ def _die_with(owner: int, queue) -> None:
 
 
 @contextlib.contextmanager
-def worker_pool(workers: int, queue=None) -> Iterator[ProcessPoolExecutor]:
-    """A ``ProcessPoolExecutor`` of ``workers`` processes that die with this one; ``queue``
-    (a ``multiprocessing`` queue) becomes each worker's :data:`progress_queue`."""
+def worker_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
+    """A ``ProcessPoolExecutor`` of ``workers`` processes that die with this one; its
+    ``progress_queue`` (a ``multiprocessing`` queue) is each worker's :data:`progress_queue`,
+    where work reports its progress while it runs."""
     context = multiprocessing.get_context()
+    queue = context.Queue()
     pool = ProcessPoolExecutor(
         workers, mp_context=context, initializer=_die_with, initargs=(os.getpid(), queue)
     )
+    pool.progress_queue = queue
     try:
         yield pool
     except BaseException:
@@ -54,7 +57,3 @@ def worker_pool(workers: int, queue=None) -> Iterator[ProcessPoolExecutor]:
             process.kill()
         raise
     pool.shutdown(wait=True)
-
-
-def new_queue():
-    return multiprocessing.get_context().Queue()

@@ -44,6 +44,7 @@ from okbc._io import atomic_write_text
 from okbc.envs import TASKS as TASK_CLASSES
 from okbc.experiments._pool import worker_pool
 from okbc.experiments.config import Experiment
+from okbc.experiments.progress import say
 from okbc.experiments.results import Results
 from okbc.experiments.runner import COLUMNS, claim_folder, hold_folders, source_revision
 from okbc.experiments.statistics import (
@@ -400,8 +401,9 @@ def benchmark(
         # One pool for both phases: its workers keep the kernels they compiled while tuning.
         with worker_pool(workers) if local else contextlib.nullcontext() as pool:
             results, chosen = _run(suite, out, workers, scheduler, stream, pool)
+        say(stream, "benchmark: statistics (bootstrap intervals, permutation tests) and figures")
         path = write_report(report_dir, suite, results, chosen, time.monotonic() - start)
-    print(f"report: {path}\nfigures: {report_dir / 'figures'}", file=stream)
+    say(stream, f"report: {path}\nfigures: {report_dir / 'figures'}")
     return path
 
 
@@ -416,6 +418,7 @@ def _run(suite: Suite, out: Path, workers, scheduler, stream, pool) -> tuple[dic
     }
     units = [u for exp in tuning.values() for u in units_of(exp)]
     run_units(units, out, workers, scheduler, stream, "benchmark: tuning", pool)
+    say(stream, "benchmark: choosing each method's setting (bootstrap intervals)")
     tuning_results = {k: results_of(exp, out) for k, exp in tuning.items()}
     chosen = {
         (t.key, m.key): choose(suite.task(t.tuned_on or t.key), m, tuning_results, protocol)

@@ -35,6 +35,7 @@ import okbc
 from okbc import figures
 from okbc._io import atomic_write_text
 from okbc.experiments.config import Experiment
+from okbc.experiments.progress import say
 from okbc.experiments.results import Results, load_results
 from okbc.experiments.runner import agent_file, run_experiments, source_revision
 from okbc.experiments.statistics import (
@@ -227,8 +228,9 @@ def reproduce(
                     out / "tuned" / t.key / key,
                 )
         tuned = dict(zip(best_jobs, _run(best_jobs, workers, stream, "tuned"), strict=True))
+    say(stream, "reproduce: statistics (bootstrap intervals, permutation tests) and figures")
     report = write_report(report_dir, results, tuning, tuned, time.monotonic() - start, full)
-    print(f"report: {report}\nfigures: {report_dir / 'figures'}", file=stream)
+    say(stream, f"report: {report}\nfigures: {report_dir / 'figures'}")
     return report
 
 

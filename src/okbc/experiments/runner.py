@@ -32,10 +32,8 @@ import os
 import queue
 import subprocess
 import sys
-import time
 from collections.abc import Iterator
 from concurrent.futures import FIRST_COMPLETED, wait
-from dataclasses import dataclass
 from pathlib import Path
 
 import filelock
@@ -56,6 +54,7 @@ from okbc.agents import DivergenceError
 from okbc.agents.base import RECORD_KEYS
 from okbc.experiments import _pool
 from okbc.experiments.config import Experiment, check_workers
+from okbc.experiments.progress import Progress, say
 
 COLUMNS = ("run", *RECORD_KEYS)
 # Columns written as integers (``nan`` once a run has diverged); the rest as floats.
@@ -352,60 +351,6 @@ def hold_folders(folders: list[Path]) -> Iterator[None]:
         yield
 
 
-@dataclass
-class Progress:
-    """Runs done, episodes, steps per second and ETA: one updating line on a terminal, plain
-    log lines (at most every ``log_every`` seconds) elsewhere."""
-
-    name: str
-    total_runs: int
-    total_episodes: int
-    stream: object = sys.stderr
-    log_every: float = 10.0
-
-    def __post_init__(self) -> None:
-        self.start = time.monotonic()
-        self.runs = self.episodes = self.steps = 0
-        self.last_log = 0.0
-        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
-
-    def update(self, episodes: int = 0, steps: int = 0, runs: int = 0) -> None:
-        self.episodes += episodes
-        self.steps += steps
-        self.runs += runs
-        now = time.monotonic()
-        if self.tty or runs or now - self.last_log >= self.log_every:
-            self.last_log = now
-            self._show(now - self.start)
-
-    def _show(self, elapsed: float) -> None:
-        rate = self.steps / elapsed if elapsed > 0 else 0.0
-        share = self.episodes / self.total_episodes if self.total_episodes else 1.0
-        eta = elapsed * (1 - share) / share if share > 0 else float("nan")
-        line = (
-            f"{self.name}: runs {self.runs}/{self.total_runs} | episodes "
-            f"{self.episodes}/{self.total_episodes} | {rate:,.0f} steps/s | "
-            f"ETA {_clock(eta)}"
-        )
-        if self.tty:
-            print(
-                f"\r{line}\033[K",
-                end="" if self.runs < self.total_runs else "\n",
-                file=self.stream,
-                flush=True,
-            )
-        else:
-            print(line, file=self.stream, flush=True)
-
-
-def _clock(seconds: float) -> str:
-    if not np.isfinite(seconds):
-        return "--:--"
-    minutes, secs = divmod(int(seconds), 60)
-    hours, minutes = divmod(minutes, 60)
-    return f"{hours}:{minutes:02d}:{secs:02d}" if hours else f"{minutes}:{secs:02d}"
-
-
 def run_experiment(
     exp: Experiment, out: str | os.PathLike, workers: int | None = None, stream=sys.stderr
 ) -> dict[str, np.ndarray]:
@@ -436,30 +381,37 @@ def _run_experiments(jobs, workers, stream, name) -> list[dict[str, np.ndarray]]
             Path(out), "experiment", exp.to_dict(), "runs", made_by, "run-*.sha256"
         )
         if changed:
-            print(
+            say(
+                stream,
                 f"{out}: its runs were made by other okbc code or defaults (config.json's "
                 f"{' and '.join(changed)} differ); running them all again",
-                file=stream,
             )
     pending = []
     for exp, out in jobs:
         for run in range(exp.runs):
             state = run_state(Path(out), run, exp.episodes)
             if RUN_STATES[state] is not None:
-                print(f"{out}: run {run}'s {RUN_STATES[state]}; running it again", file=stream)
+                say(stream, f"{out}: run {run}'s {RUN_STATES[state]}; running it again")
             if state != "done":
                 pending.append((exp, Path(out), run))
     total_runs = sum(exp.runs for exp, _ in jobs)
-    progress = Progress(name, total_runs, sum(exp.runs * exp.episodes for exp, _ in jobs), stream)
-    done = progress.total_episodes - sum(exp.episodes for exp, _, _ in pending)
-    progress.update(episodes=done, runs=total_runs - len(pending))
+    total_episodes = sum(exp.runs * exp.episodes for exp, _ in jobs)
+    done_episodes = total_episodes - sum(exp.episodes for exp, _, _ in pending)
     workers = min(workers or os.cpu_count() or 1, max(len(pending), 1))
-    if workers == 1:
-        for exp, out, run in pending:
-            execute_run(exp.to_dict(), run, str(out), _DirectReports(progress))
-            progress.update(runs=1)
-    elif pending:
-        _run_in_pool(pending, workers, progress)
+    with Progress(
+        name,
+        total_runs,
+        total_episodes,
+        stream,
+        done_runs=total_runs - len(pending),
+        done_episodes=done_episodes,
+    ) as progress:
+        if workers == 1:
+            for exp, out, run in pending:
+                execute_run(exp.to_dict(), run, str(out), DirectReports(progress))
+                progress.update(runs=1)
+        elif pending:
+            _run_in_pool(pending, workers, progress)
     results = []
     for exp, out in jobs:
         records = collect(exp, Path(out))
@@ -474,23 +426,22 @@ def _execute_in_worker(experiment: dict, run: int, out: str) -> int:
 
 
 def _run_in_pool(pending: list[tuple[Experiment, Path, int]], workers: int, progress) -> None:
-    messages = _pool.new_queue()  # each run depends only on its own seed
-    with _pool.worker_pool(workers, messages) as pool:
+    with _pool.worker_pool(workers) as pool:  # each run depends only on its own seed
         futures = {
             pool.submit(_execute_in_worker, exp.to_dict(), run, str(out))
             for exp, out, run in pending
         }
         while futures:
             finished, futures = wait(futures, timeout=0.5, return_when=FIRST_COMPLETED)
-            _drain(messages, progress)
+            drain(pool.progress_queue, progress)
             for future in finished:
                 future.result()  # a failed run raises here, with the worker's error
                 progress.update(runs=1)
-        _drain(messages, progress)
+        drain(pool.progress_queue, progress)
 
 
-class _DirectReports:
-    """The queue interface of ``execute_run``'s progress reports, in this process."""
+class DirectReports:
+    """The queue interface of ``learn_run``'s progress reports, in this process."""
 
     def __init__(self, progress: Progress) -> None:
         self.progress = progress
@@ -500,7 +451,8 @@ class _DirectReports:
         self.progress.update(episodes=episodes, steps=steps)
 
 
-def _drain(messages, progress) -> None:
+def drain(messages, progress) -> None:
+    """Pass every progress report the workers queued on to ``progress``."""
     while True:
         try:
             _, episodes, steps = messages.get_nowait()

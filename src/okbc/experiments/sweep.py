@@ -51,6 +51,7 @@ import numpy as np
 
 from okbc._io import atomic_write_text, check_depth, read_bytes, read_json, read_toml
 from okbc._source import learning_code
+from okbc.experiments import _pool
 from okbc.experiments._pool import worker_pool
 from okbc.experiments.config import (
     MAX_RUNS,
@@ -59,12 +60,14 @@ from okbc.experiments.config import (
     check_workers,
     setting_defaults,
 )
+from okbc.experiments.progress import Progress, say
 from okbc.experiments.results import failure_steps
 from okbc.experiments.runner import (
     COLUMNS,
-    Progress,
+    DirectReports,
     UnfinishedResultsError,
     claim_folder,
+    drain,
     hold_folders,
     learn_run,
     parse_run,
@@ -213,9 +216,10 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
         raise type(exc)(f"{path}: {exc}") from None
 
 
-def learn_unit(experiment: dict, run: int) -> str:
-    """One unit's records as CSV text; runs in a worker (local or Dask)."""
-    _, records = learn_run(experiment, run)
+def learn_unit(experiment: dict, run: int, progress=None) -> str:
+    """One unit's records as CSV text; runs in a worker (local or Dask). ``progress``
+    receives reports while it runs (default: a local worker's queue; a Dask worker has none)."""
+    _, records = learn_run(experiment, run, progress or _pool.progress_queue)
     return records_csv(run, records)
 
 
@@ -333,18 +337,25 @@ def run_units(
     pending = [u for u, f in zip(units, finished, strict=True) if not f]
     for state, why in UNIT_STATES.items():
         if why is not None and states.count(state):
-            print(f"{out}: {states.count(state)} units {why}; running them again", file=stream)
-    progress = Progress(name, len(units), sum(u.experiment.episodes for u in units), stream)
+            say(stream, f"{out}: {states.count(state)} units {why}; running them again")
     done = [u.experiment.episodes for u, f in zip(units, finished, strict=True) if f]
-    progress.update(episodes=sum(done), runs=len(done))
-    if pending and scheduler is not None:
-        _run_on_dask(pending, out, scheduler, progress)
-    elif pending:
-        _run_locally(pending, out, workers, progress, pool)
+    total = sum(u.experiment.episodes for u in units)
+    with Progress(
+        name, len(units), total, stream, done_runs=len(done), done_episodes=sum(done), what="units"
+    ) as progress:
+        if pending and scheduler is not None:
+            _run_on_dask(pending, out, scheduler, progress)
+        elif pending:
+            _run_locally(pending, out, workers, progress, pool)
 
 
-def _finished(out: Path, unit: Unit, text: str, progress: Progress) -> None:
+def _finished(out: Path, unit: Unit, text: str, progress: Progress, reported: bool) -> None:
+    """Save a finished unit and count it; ``reported``: its episodes were already counted
+    while it ran."""
     _save(out, unit, text)
+    if reported:
+        progress.update(runs=1)
+        return
     column = COLUMNS.index("steps")
     steps = int(np.nansum([float(row.split(",")[column]) for row in text.splitlines()[1:]]))
     progress.update(episodes=unit.experiment.episodes, steps=steps, runs=1)
@@ -354,14 +365,17 @@ def _run_locally(pending: list[Unit], out: Path, workers: int | None, progress, 
     workers = min(workers or os.cpu_count() or 1, len(pending))
     if pool is None and workers == 1:
         for unit in pending:
-            _finished(out, unit, learn_unit(unit.experiment.to_dict(), unit.run), progress)
+            text = learn_unit(unit.experiment.to_dict(), unit.run, DirectReports(progress))
+            _finished(out, unit, text, progress, reported=True)
         return
     with contextlib.nullcontext(pool) if pool is not None else worker_pool(workers) as pool:
         futures = {pool.submit(learn_unit, u.experiment.to_dict(), u.run): u for u in pending}
         while futures:
-            done, _ = wait(futures, return_when=FIRST_COMPLETED)
+            done, _ = wait(futures, timeout=0.5, return_when=FIRST_COMPLETED)
+            drain(pool.progress_queue, progress)  # the units' reports while they run
             for future in done:
-                _finished(out, futures.pop(future), future.result(), progress)
+                _finished(out, futures.pop(future), future.result(), progress, reported=True)
+        drain(pool.progress_queue, progress)
 
 
 def _import_distributed():
@@ -387,7 +401,7 @@ def _run_on_dask(pending: list[Unit], out: Path, scheduler: str, progress) -> No
         }
         try:
             for future in distributed.as_completed(futures):
-                _finished(out, futures[future], future.result(), progress)
+                _finished(out, futures[future], future.result(), progress, reported=False)
         except (
             OSError,
             distributed.comm.CommClosedError,

@@ -44,3 +44,20 @@ def test_run_reports_the_window_it_averaged(tmp_path, capsys, episodes):
         ]
     )
     assert f"last {min(episodes, 10)} episodes" in capsys.readouterr().out
+
+
+def test_legends_show_the_settings_that_differ_from_the_defaults(tmp_path):
+    from okbc.experiments.results import Results
+    from okbc.figures import method_label
+
+    def label(**settings):
+        exp = Experiment(task="acrobot", basis="kernel_clustering", settings=settings)
+        return method_label(Results(exp, {}, tmp_path, {}))
+
+    assert label() == "kernel clustering, SARSA(λ)"
+    assert label(sigma0=0.05, alpha=0.1) == "kernel clustering, SARSA(λ) (alpha=0.1, sigma0=0.05)"
+    assert label(sigma0=0.03) == label()  # the default, given: nothing to tell apart
+    fourier = Experiment(task="acrobot", basis="fourier", settings={"order": 2, "alpha": 0.002})
+    assert (
+        method_label(Results(fourier, {}, tmp_path, {})) == "O(2) Fourier, SARSA(λ) (alpha=0.002)"
+    )

@@ -300,12 +300,19 @@ def test_reproduce_report_on_a_short_run(tmp_path):
         rep.Task("acrobot", "acrobot", 3, {"max_steps": 400}, "Acrobot"),
     )
     jobs = rep.paper_jobs(tmp_path, tasks, runs=3)
-    results = dict(zip(jobs, rep._run(jobs, 2, sys.stderr, "short"), strict=True))
+    kept: list[int] = []
+    results = dict(zip(jobs, rep._run(jobs, 2, sys.stderr, "short", kept), strict=True))
+    assert kept == [0]
+    rep._run(jobs, 2, sys.stderr, "short", kept)
+    assert kept == [0, 18]  # the second invocation kept all 6 x 3 runs
     assert {m for _, m in results} == {"kernel_clustering", "fourier_2009", "fourier_norm"}
     unscaled = results["acrobot", "fourier_2009"].meta["resolved_settings"]
     assert unscaled["basis"]["step_scaling"] == "none" and unscaled["learner"]["epsilon"] == 0.01
+    report = rep.write_report(tmp_path / "report", results, {}, {}, 1.0, full=False, kept=18)
+    assert "it kept 18 runs that an earlier, interrupted one had finished" in report.read_text()
     report = rep.write_report(tmp_path / "report", results, {}, {}, 1.0, full=False)
     text = report.read_text()
+    assert "interrupted" not in text  # said only when it happened
     assert "**Claim 1**" in text and "**Claim 2**" in text and "diverged 0/3" in text
     data = json.loads((tmp_path / "report" / "REPORT.json").read_text())
     rows, claims = data["paper"]["rows"], data["paper"]["claims"]

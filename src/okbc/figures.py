@@ -16,6 +16,7 @@ from matplotlib.ticker import NullFormatter
 from okbc import agents
 from okbc.agents import LEARNERS
 from okbc.bases import BASES
+from okbc.experiments.config import setting_defaults
 from okbc.experiments.results import Results, smooth
 from okbc.experiments.statistics import curve_band
 
@@ -26,11 +27,21 @@ FORMATS = ("png", "svg")
 
 
 def method_label(result: Results) -> str:
+    """The experiment's label, or its basis and learner and every setting it was given that
+    differs from the default (bar those the basis's name shows), so that two runs of one method
+    with other settings are told apart."""
     exp = result.experiment
     if exp.label:
         return exp.label
-    basis_settings = exp.split_settings()["basis"]
-    return f"{BASES[exp.basis].label(basis_settings)}, {LEARNERS[exp.learner].title}"
+    basis = BASES[exp.basis]
+    name = f"{basis.label(exp.split_settings()['basis'])}, {LEARNERS[exp.learner].title}"
+    defaults = setting_defaults(exp.task, exp.basis, exp.learner)
+    changed = [
+        f"{key}={value}"
+        for key, value in sorted(exp.settings.items())
+        if key not in basis.label_settings and value != defaults.get(key)
+    ]
+    return f"{name} ({', '.join(changed)})" if changed else name
 
 
 def save(fig: Figure, base: Path) -> list[Path]:

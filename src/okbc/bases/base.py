@@ -85,6 +85,9 @@ class Basis:
     update_order = "cluster_first"
     kernels: ClassVar[BasisKernels]
 
+    #: the settings that :meth:`label` shows (figures list the others that differ from defaults)
+    label_settings: ClassVar[tuple[str, ...]] = ()
+
     @classmethod
     def label(cls, settings: dict[str, Any]) -> str:
         """The basis's name in figures, given the settings it was built with."""

@@ -92,6 +92,8 @@ class Fourier(FixedBasis):
     title = "Fourier"
     kernels = BasisKernels(features, refresh, fixed_adapt, fixed_grow)
 
+    label_settings = ("order", "step_scaling")
+
     @classmethod
     def label(cls, settings: dict[str, Any]) -> str:
         unscaled = ", unscaled α" if settings.get("step_scaling") == "none" else ""

@@ -97,6 +97,8 @@ class RBF(FixedBasis):
     title = "RBF"
     kernels = BasisKernels(features, refresh, fixed_adapt, fixed_grow)
 
+    label_settings = ("n_centers", "normalized")
+
     @classmethod
     def label(cls, settings: dict[str, Any]) -> str:
         normalized = "normalised " if settings.get("normalized") else ""

@@ -204,6 +204,8 @@ class StateClustering(Basis):
     name = "state_clustering"
     title = "state clustering"
 
+    label_settings = ("width",)
+
     @classmethod
     def label(cls, settings: dict[str, Any]) -> str:
         return f"{cls.title}, width {settings.get('width', 0.05)}"

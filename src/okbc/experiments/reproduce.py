@@ -213,11 +213,14 @@ def reproduce(
     start = time.monotonic()
     report_dir = report_dir or out
     paper = paper_jobs(out)
-    results = dict(zip(paper, _run(paper, workers, stream, "paper's experiment"), strict=True))
+    kept: list[int] = []
+    results = dict(
+        zip(paper, _run(paper, workers, stream, "paper's experiment", kept), strict=True)
+    )
     tuning, tuned = {}, {}
     if full:
         jobs = tuning_jobs(out)
-        tuning = dict(zip(jobs, _run(jobs, workers, stream, "tuning"), strict=True))
+        tuning = dict(zip(jobs, _run(jobs, workers, stream, "tuning", kept), strict=True))
         best_jobs = {}
         for t in (t for t in TASKS if t.tuned):
             for key, settings in best_settings(t, tuning).items():
@@ -227,15 +230,17 @@ def reproduce(
                     experiment(t, m, settings, RUNS, REPORT_SEED, label),
                     out / "tuned" / t.key / key,
                 )
-        tuned = dict(zip(best_jobs, _run(best_jobs, workers, stream, "tuned"), strict=True))
+        tuned = dict(zip(best_jobs, _run(best_jobs, workers, stream, "tuned", kept), strict=True))
     say(stream, "reproduce: statistics (bootstrap intervals, permutation tests) and figures")
-    report = write_report(report_dir, results, tuning, tuned, time.monotonic() - start, full)
+    seconds = time.monotonic() - start
+    report = write_report(report_dir, results, tuning, tuned, seconds, full, sum(kept))
     say(stream, f"report: {report}\nfigures: {report_dir / 'figures'}")
     return report
 
 
-def _run(jobs: dict, workers, stream, name) -> list[Results]:
-    run_experiments(list(jobs.values()), workers, stream, name)
+def _run(jobs: dict, workers, stream, name, kept: list[int]) -> list[Results]:
+    """Run ``jobs``; ``kept`` gains the number of runs an earlier invocation had finished."""
+    run_experiments(list(jobs.values()), workers, stream, name, kept.append)
     return [load_results(folder) for _, folder in jobs.values()]
 
 
@@ -441,8 +446,16 @@ def _rows(results: dict) -> list[dict]:
 
 
 def write_report(
-    report_dir: Path, results: dict, tuning: dict, tuned: dict, seconds: float, full: bool
+    report_dir: Path,
+    results: dict,
+    tuning: dict,
+    tuned: dict,
+    seconds: float,
+    full: bool,
+    kept: int = 0,
 ) -> Path:
+    """REPORT.md, REPORT.json and the figures; ``kept``: runs that an earlier, interrupted
+    invocation finished (the report says so only if there were any)."""
     report_dir.mkdir(parents=True, exist_ok=True)
     fig_dir = report_dir / "figures"
     paper_results = list(results.values())
@@ -460,7 +473,9 @@ def write_report(
         f"`{source_revision()}`, Python {platform.python_version()}, {os.cpu_count()} cores. "
         f"Learning time summed over all runs: {_learning_minutes(results, tuning, tuned):.0f} "
         f"minutes (runs in parallel over the cores; this invocation: {seconds / 60:.1f} "
-        "minutes, runs finished by an earlier, interrupted invocation are kept). "
+        "minutes"
+        + (f"; it kept {kept} runs that an earlier, interrupted one had finished" if kept else "")
+        + "). "
         "The same numbers, machine-readable: `REPORT.json`.\n",
         "## Setup\n",
         "The paper's Section 4: the RL-Glue (RL-Library) variants of its three tasks, fixed "

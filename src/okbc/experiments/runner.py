@@ -32,7 +32,7 @@ import os
 import queue
 import subprocess
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, wait
 from pathlib import Path
 
@@ -363,18 +363,20 @@ def run_experiments(
     workers: int | None = None,
     stream=sys.stderr,
     name: str = "experiments",
+    kept: Callable[[int], None] | None = None,
 ) -> list[dict[str, np.ndarray]]:
     """Run (or finish) every (experiment, folder) pair, all runs in one pool of processes.
 
     ``workers``: processes (default: the machine's cores, at most one per pending run); 1 runs
-    everything in this process. Returns each experiment's records, in order.
+    everything in this process. ``kept``, if given, is told how many runs an earlier
+    invocation had finished (and this one kept). Returns each experiment's records, in order.
     """
     check_workers(workers)  # before anything is written
     with hold_folders([Path(out) for _, out in jobs]):
-        return _run_experiments(jobs, workers, stream, name)
+        return _run_experiments(jobs, workers, stream, name, kept)
 
 
-def _run_experiments(jobs, workers, stream, name) -> list[dict[str, np.ndarray]]:
+def _run_experiments(jobs, workers, stream, name, kept) -> list[dict[str, np.ndarray]]:
     for exp, out in jobs:
         made_by = {"resolved_settings": exp.resolved_settings(), "code": learning_code()}
         changed = claim_folder(
@@ -395,6 +397,8 @@ def _run_experiments(jobs, workers, stream, name) -> list[dict[str, np.ndarray]]
             if state != "done":
                 pending.append((exp, Path(out), run))
     total_runs = sum(exp.runs for exp, _ in jobs)
+    if kept is not None:
+        kept(total_runs - len(pending))
     total_episodes = sum(exp.runs * exp.episodes for exp, _ in jobs)
     done_episodes = total_episodes - sum(exp.episodes for exp, _, _ in pending)
     workers = min(workers or os.cpu_count() or 1, max(len(pending), 1))

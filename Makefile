@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: test reproduce results benchmark online-basis lint bench clean
+.PHONY: test reproduce results benchmark online-basis lint bench docs clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -16,6 +16,12 @@ $(VENV)/.installed-test: $(BIN)/python pyproject.toml
 test: $(VENV)/.installed-test
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/python -m pytest
+	$(MAKE) docs
+
+# The documentation site, offline, into site/ (not committed); a warning (a broken reference,
+# a missing page) fails the build.
+docs: $(VENV)/.installed-test
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet
 
 reproduce: $(VENV)/.installed-test
 	$(BIN)/okbc reproduce
@@ -47,4 +53,4 @@ bench: $(VENV)/.installed-test
 	$(BIN)/python benchmarks/sweep.py
 
 clean:
-	rm -rf $(VENV) build src/*.egg-info .pytest_cache
+	rm -rf $(VENV) build site src/*.egg-info .pytest_cache

@@ -205,7 +205,12 @@ def test_agent_meta_with_any_fields_changed_is_loaded_or_refused(
     load_bounded(path)
 
 
-shapes = st.lists(st.integers(0, 3000), min_size=0, max_size=3).map(tuple)
+shapes = st.one_of(  # at most a few MB each: the file, not the test, is to be refused
+    st.just(()),
+    st.tuples(st.integers(0, 3000)),
+    st.tuples(st.integers(0, 3000), st.integers(0, 8)),
+    st.tuples(st.integers(0, 60), st.integers(0, 60), st.integers(0, 60)),
+)
 dtypes = st.sampled_from([np.float64, np.float32, np.int64, np.uint64, np.bool_, np.complex128])
 
 

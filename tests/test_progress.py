@@ -5,13 +5,15 @@ caller's line."""
 from __future__ import annotations
 
 import io
+import warnings
 
 import gymnasium as gym
+import numpy as np
 import pytest
 
 import okbc  # noqa: F401
 from okbc.agents import SarsaLambda
-from okbc.bases import KernelClustering
+from okbc.bases import RBF, KernelClustering, TileCoding
 from okbc.cli import main
 from okbc.experiments import Experiment, run_experiment
 from okbc.experiments import sweep as sweep_module
@@ -102,3 +104,44 @@ def test_the_growth_warning_points_at_the_callers_line():
     with pytest.warns(RuntimeWarning, match="clusters") as caught:
         agent.learn(episodes=3)
     assert caught[0].filename == __file__  # before: okbc/agents/base.py
+
+
+class Wide(gym.Env):
+    """A 1-d walk on [0, 1] whose Box claims float32's whole range, as unbounded spaces do."""
+
+    observation_space = gym.spaces.Box(-3.4e38, 3.4e38, (1,), dtype=np.float64)
+    action_space = gym.spaces.Discrete(2)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.x = 0.5
+        return np.array([self.x]), {}
+
+    def step(self, action):
+        self.x = min(max(self.x + (0.05 if action else -0.05), 0.0), 1.0)
+        return np.array([self.x]), -1.0, self.x >= 1.0, False, {}
+
+
+def test_a_space_too_wide_to_scale_by_is_warned_of_at_the_callers_line():
+    with pytest.warns(RuntimeWarning, match=r"spans \[6.8e\+38\] in dimension\(s\) \[0\]") as w:
+        SarsaLambda(Wide(), RBF(n_centers=3), seed=0)
+    assert w[0].filename == __file__
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # bounds given: nothing to warn of
+        SarsaLambda(Wide(), RBF(n_centers=3, state_bounds=[(0, 1)]), seed=0)
+
+
+@pytest.mark.parametrize("path", ["compiled", "generic"])
+def test_states_outside_the_bounds_are_warned_of_once_naming_the_dimension(path):
+    env = gym.make("okbc/MountainCar-RLGlue-v0", max_steps=300)
+    narrow = TileCoding(state_bounds=[(-1.2, 0.6), (-0.01, 0.01)])  # velocity reaches 0.07
+    agent = SarsaLambda(env, narrow, seed=0, path=path)
+    with pytest.warns(
+        RuntimeWarning, match=r"dimension\(s\) \[1\] \(bounds \[\(-0.01, 0.01\)\]"
+    ) as w:
+        agent.learn(3)
+    assert len([x for x in w if "left the bounds" in str(x.message)]) == 1
+    assert w[0].filename == __file__
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the task's own bounds: never left
+        SarsaLambda(gym.make("okbc/MountainCar-RLGlue-v0", max_steps=300), TileCoding()).learn(3)

@@ -15,7 +15,9 @@ correctness.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numba
 from numba.core import sigutils
@@ -64,11 +66,11 @@ class RepairingCache(FunctionCache):
         )
 
 
-def njit(**options):
+def njit(**options) -> Callable[[Callable], Any]:
     """``numba.njit(**options)``; with ``cache=True`` the cache is a :class:`RepairingCache`."""
     cache = options.pop("cache", False)
 
-    def decorate(function):
+    def decorate(function: Callable) -> Any:
         dispatcher = numba.njit(**options)(function)
         if cache:
             dispatcher._cache = RepairingCache(dispatcher.py_func)

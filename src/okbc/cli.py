@@ -8,6 +8,7 @@ import inspect
 import re
 import sys
 from pathlib import Path
+from typing import TextIO
 
 # Only what parsing needs is imported here; each command imports the rest (scipy, matplotlib,
 # the runner), so that `okbc --help` and argument errors answer at once.
@@ -168,7 +169,9 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _study(commands, name: str, help: str, description: str, report: str):
+def _study(
+    commands, name: str, help: str, description: str, report: str
+) -> argparse.ArgumentParser:
     """A study's command: --full, --out, --report and --workers."""
     study = commands.add_parser(name, help=help, description=description)
     study.add_argument("--full", action="store_true")
@@ -187,7 +190,7 @@ def _quiet(command) -> None:
     )
 
 
-def _stream(args: argparse.Namespace):
+def _stream(args: argparse.Namespace) -> TextIO | None:
     """Where progress goes: stderr, or nowhere with --quiet."""
     return None if args.quiet else sys.stderr
 

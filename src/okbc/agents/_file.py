@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from okbc import _io
+from okbc.bases.base import MAX_ACTIONS, MAX_DIMS
 from okbc.validation import INT64_MAX
 
 FILE_FORMAT = "okbc.agent/1"
@@ -113,18 +114,27 @@ class AgentArchive:
                 raise self.error(
                     f"meta field {field!r} must be a {kind.__name__}, got {value!r:.80}"
                 )
-        for field, low in (("n_features", 0), ("n_actions", 1), ("episodes_done", 0)):
-            if not low <= meta[field] <= INT64_MAX:
+        limits = (("n_features", 0, INT64_MAX), ("n_actions", 1, MAX_ACTIONS))
+        for field, low, high in (*limits, ("episodes_done", 0, INT64_MAX)):
+            if not low <= meta[field] <= high:
                 raise self.error(
-                    f"meta field {field!r} must be in [{low}, 2**63), got {meta[field]}"
+                    f"meta field {field!r} must be in [{low}, {high}], got {meta[field]}"
                 )
+        if len(meta["lo"]) > MAX_DIMS:
+            raise self.error(
+                f"meta lo/high have {len(meta['lo'])} dimensions, more than {MAX_DIMS}"
+            )
         try:
             bounds = np.array([meta["lo"], meta["high"]], dtype=np.float64)
         except (TypeError, ValueError, OverflowError) as exc:
             raise self.error(f"meta lo/high are not lists of numbers ({exc})") from exc
-        if bounds.ndim != 2 or bounds.shape[1] < 1 or not np.isfinite(bounds).all() or not (
-            bounds[0] < bounds[1]
-        ).all() or not np.isfinite(bounds[1] - bounds[0]).all():  # fmt: skip
+        with np.errstate(over="ignore", invalid="ignore"):
+            ok = (
+                bounds.ndim == 2
+                and bounds.shape[1] >= 1
+                and np.isfinite(bounds[1] - bounds[0]).all()
+            )
+        if not ok or not np.isfinite(bounds).all() or not (bounds[0] < bounds[1]).all():
             raise self.error(f"meta lo/high must be finite with lo < high, got {bounds}")
         basis = meta["basis"]
         if not isinstance(basis.get("name"), str) or not isinstance(basis.get("params"), dict):

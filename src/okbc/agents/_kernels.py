@@ -57,15 +57,21 @@ COMMON_SETTINGS = (
 )
 
 # What one episode reports, filled by the templates on both paths: adding a metric is a field
-# here and its line in record_step.
+# here and its line in record_step. The last three are for the agent's own checks, not records:
+# which state dimensions left the basis's bounds (a bit each; dimension 63 and up share the
+# last), and the lowest and highest scaled coordinate seen (the bounds scale to [0, 1]).
 EPISODE_RECORD = np.dtype(
     [
         ("steps", np.int64),
         ("return", np.float64),
         ("mean_abs_td_error", np.float64),
         ("truncated", np.bool_),  # ended by a time limit or step cap, not by the task
+        ("outside_dims", np.int64),
+        ("lowest", np.float64),
+        ("highest", np.float64),
     ]
 )
+CHECK_FIELDS = ("outside_dims", "lowest", "highest")
 
 
 class LearnerKernels(NamedTuple):
@@ -172,6 +178,17 @@ def constant_exploration(arrays, settings):
 
 
 @njit(cache=True)
+def record_state(record, s):
+    """Note in the record where the scaled state ``s`` lies outside [0, 1] (the bounds)."""
+    r = record[0]
+    for i in range(s.shape[0]):
+        if s[i] < 0.0 or s[i] > 1.0:
+            r.outside_dims |= np.int64(1) << min(i, 62)
+            r.lowest = min(r.lowest, s[i])
+            r.highest = max(r.highest, s[i])
+
+
+@njit(cache=True)
 def record_step(record, reward, delta):
     """Add one transition to the episode's record (:data:`EPISODE_RECORD`)."""
     r = record[0]
@@ -262,6 +279,7 @@ def transition(
         delta = learner_update(learner, w, scale, phi_s, a, phi_next, -1, n, reward, True, settings)
         record_step(record, reward, delta)
         return -1, n, delta
+    record_state(record, s_next)  # a terminal state's features are never used: not checked
     features(basis, n, s_next, phi_next)
     q_values(phi_next, n, w, q)
     a_next = select_action(q, learner_exploration(learner, settings), rng)

@@ -36,6 +36,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 from gymnasium.wrappers import OrderEnforcing, PassiveEnvChecker, TimeLimit
+from numpy.typing import ArrayLike
 from tqdm import tqdm
 
 from okbc import _rng
@@ -46,6 +47,7 @@ from okbc.agents import _kernels as K
 from okbc.bases import BASES, Basis
 from okbc.bases.base import scale_state
 from okbc.envs import OkbcEnv
+from okbc.envs._base import CompiledTask
 from okbc.validation import check_bool, check_choice, check_in_range, check_int
 
 PATHS = ("auto", "compiled", "generic")
@@ -53,7 +55,8 @@ PATHS = ("auto", "compiled", "generic")
 # would otherwise never end (the record's "truncated" says where the cap cut one).
 MAX_EPISODE_STEPS = 100_000
 # Each episode's record, by name: the learn() dict, the run CSVs and the figures use these keys.
-RECORD_KEYS = ("episode", *K.EPISODE_RECORD.names, "basis_size", "seconds")
+EPISODE_KEYS = tuple(n for n in K.EPISODE_RECORD.names if n not in K.CHECK_FIELDS)
+RECORD_KEYS = ("episode", *EPISODE_KEYS, "basis_size", "seconds")
 # Constructor arguments that are not settings of the learner.
 NOT_SETTINGS = frozenset({"self", "env", "basis", "seed", "path"})
 # Wrappers that change nothing the agent sees, so the compiled path may look through them.
@@ -128,7 +131,7 @@ class LinearAgent:
         self.env = env
         self.episodes_done = 0
         self._steps_learned = 0  # in this process, for the basis's growth warning
-        self._growth_warned = False
+        self._growth_warned = self._bounds_warned = False
         self._env_seeded = False
         seeds = np.random.SeedSequence(seed).spawn(2)
         self._env_seed = int(seeds[0].generate_state(1)[0])
@@ -184,7 +187,7 @@ class LinearAgent:
         self._phi = (np.zeros((cap, b.n_actions)), np.zeros((cap, b.n_actions)))
         self._q = np.zeros(b.n_actions)
 
-    def _resolve_path(self, env: gym.Env):
+    def _resolve_path(self, env: gym.Env) -> CompiledTask | None:
         """The task's compiled functions and step cap, or ``None`` for the generic path."""
         task, why_not = compiled_task_of(env)
         if self.path == "compiled" and task is None:
@@ -257,6 +260,7 @@ class LinearAgent:
             start = time.perf_counter()
             obs = self._reset()
             record = np.zeros(1, dtype=K.EPISODE_RECORD)
+            record["lowest"], record["highest"] = np.inf, -np.inf
             run = self._compiled_episode if self._compiled is not None else self._generic_episode
             diverged = run(obs, settings, record, max_episode_steps)
             if not diverged and not np.isfinite(self.w[: self.basis.n_features]).all():
@@ -272,12 +276,13 @@ class LinearAgent:
                 )
             row = {
                 "episode": self.episodes_done,
-                **{k: record[0][k].item() for k in K.EPISODE_RECORD.names},
+                **{k: record[0][k].item() for k in EPISODE_KEYS},
                 "basis_size": self.basis.n_features,
                 "seconds": time.perf_counter() - start,
             }
             for key in RECORD_KEYS:
                 records[key].append(row[key])
+            self._warn_of_bounds(record[0])
             self.episodes_done += 1
             bar.set_postfix(steps=row["steps"], features=row["basis_size"], refresh=False)
             bar.update()
@@ -285,6 +290,22 @@ class LinearAgent:
             if callback is not None and callback(row, self) is False:
                 break
         return {k: np.array(v) for k, v in records.items()}
+
+    def _warn_of_bounds(self, record) -> None:
+        """Warn, once, that states left the bounds the basis scales by (features there are
+        extrapolated or clipped: a basis with the wrong bounds learns little)."""
+        if record["outside_dims"] == 0 or self._bounds_warned:
+            return
+        self._bounds_warned = True
+        b, mask = self.basis, int(record["outside_dims"])
+        dims = [i for i in range(b.n_dims) if mask >> min(i, 62) & 1]
+        bounds = [(float(b.lo[i]), float(b.lo[i] + b.span[i])) for i in dims[:4]]
+        warn(
+            f"states of episode {self.episodes_done} left the bounds the basis scales by in "
+            f"dimension(s) {dims} (bounds {bounds}; scaled to [0, 1] they reached "
+            f"{record['lowest']:.3g} to {record['highest']:.3g}); pass the basis "
+            "state_bounds=[(low, high), ...] that cover the states the env produces"
+        )
 
     def _warn_of_growth(self, steps: int) -> None:
         self._steps_learned += steps
@@ -463,7 +484,7 @@ class LinearAgent:
         K.q_values(phi, b.n_features, self.w, q)
         return q
 
-    def predict(self, obs, deterministic: bool = True):
+    def predict(self, obs: ArrayLike, deterministic: bool = True) -> tuple[int, None]:
         """The greedy action for ``obs`` (the first of equals), as ``(action, None)``.
 
         Stable-Baselines3's signature; the learned policy is greedy, so ``deterministic`` only
@@ -659,7 +680,7 @@ def check_spaces(env: gym.Env) -> tuple[spaces.Box, int]:
     return obs_space, int(act_space.n)
 
 
-def compiled_task_of(env: gym.Env):
+def compiled_task_of(env: gym.Env) -> tuple[CompiledTask | None, str | None]:
     """(CompiledTask with the effective step cap, None) or (None, why the env cannot compile)."""
     caps = []
     layer = env

@@ -26,10 +26,18 @@ import numpy as np
 from gymnasium import spaces
 
 from okbc._jit import njit
+from okbc._warn import warn
 
 # The most features a basis may have: a learner keeps several float64 arrays of this length
 # (weights, traces, step sizes, features per action), so 4M features already take ~300 MB.
 MAX_FEATURES = 1 << 22
+# The most actions and state dimensions a basis takes: every learner keeps (capacity, actions)
+# feature buffers, and a basis's arrays grow with the dimensions.
+MAX_ACTIONS = 4096
+MAX_DIMS = 1024
+# An observation space wider than this in a dimension (Gymnasium marks unbounded dimensions with
+# float32's largest value, 3.4e38) is no range to scale states by.
+HUGE_SPAN = 1e6
 # exp(-x) is exactly 0.0 in double precision for every x above this (the smallest subnormal is
 # exp(-745.13...)): a Gaussian kernel may skip exp there and change no bit.
 EXP_IS_ZERO = 746.0
@@ -106,8 +114,18 @@ class Basis:
             raise RuntimeError(
                 f"this {type(self).__name__} is already bound to an agent; make a new one"
             )
+        if not 1 <= n_actions <= MAX_ACTIONS:
+            raise ValueError(f"okbc's bases take 1 to {MAX_ACTIONS:,} actions, got {n_actions:,}")
         self.lo, high = resolve_bounds(observation_space, self.state_bounds)
         self.span = high - self.lo  # states are scaled by (obs - lo) / span
+        huge = [i for i in range(self.lo.shape[0]) if self.span[i] > HUGE_SPAN]
+        if huge and self.state_bounds is None:
+            warn(
+                f"the observation space spans {[float(self.span[i]) for i in huge[:4]]} in "
+                f"dimension(s) {huge}: scaled by that, every state the env produces looks the "
+                f"same to {type(self).__name__}; pass state_bounds=[(low, high), ...] with the "
+                "range the states really take"
+            )
         self.n_dims = self.lo.shape[0]
         self.n_actions = int(n_actions)
         self._allocate()
@@ -190,7 +208,7 @@ def widths_per_dimension(name: str, value, n_dims: int) -> np.ndarray:
     return np.broadcast_to(np.asarray(value, dtype=np.float64), (n_dims,))
 
 
-def widths_param(value):
+def widths_param(value: float | list[float]) -> float | list[float]:
     """``value`` as JSON-ready data: a number stays one, a sequence becomes a list of floats."""
     return value if np.isscalar(value) else list(np.asarray(value, dtype=float))
 
@@ -221,6 +239,8 @@ def resolve_bounds(observation_space: spaces.Space, state_bounds) -> tuple[np.nd
     if not isinstance(observation_space, spaces.Box) or len(observation_space.shape) != 1:
         raise TypeError(f"okbc's bases need a 1-D Box observation space, got {observation_space!r}")
     d = observation_space.shape[0]
+    if not 1 <= d <= MAX_DIMS:
+        raise ValueError(f"okbc's bases take 1 to {MAX_DIMS:,} state dimensions, got {d:,}")
     if state_bounds is not None:
         if state_bounds.shape[0] != d:
             raise ValueError(

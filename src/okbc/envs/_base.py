@@ -145,14 +145,16 @@ class OkbcEnv(gym.Env):
     def _initial_observation(self) -> np.ndarray:
         return self.compiled_task.observe(self.state)
 
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
+    def reset(
+        self, *, seed: int | None = None, options: dict | None = None
+    ) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
         self.state = np.asarray(self._initial_state(options), dtype=np.float64)
         self._elapsed = 0
         self._done = False
         return self._initial_observation().astype(self._obs_dtype), {}
 
-    def step(self, action):
+    def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict]:
         if self.state is None:
             raise RuntimeError("call reset() before step()")
         if self._done:

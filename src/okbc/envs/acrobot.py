@@ -223,7 +223,7 @@ class Acrobot(OkbcEnv):
             self.compiled_task = CompiledTask(step_rlglue, observe_state, self.max_steps)
         self.observation_space = spaces.Box(-high, high, dtype=self._obs_dtype)
 
-    def _initial_state(self, options):
+    def _initial_state(self, options: dict | None) -> np.ndarray:
         if self.variant == "gymnasium":
             low, high = reset_bounds(options, -0.1, 0.1)
             return self.np_random.uniform(low=low, high=high, size=(4,)).astype(np.float32)
@@ -232,7 +232,7 @@ class Acrobot(OkbcEnv):
             return self.np_random.uniform(-RLGLUE_RANDOM_START, RLGLUE_RANDOM_START, size=4)
         return np.zeros(4)
 
-    def _initial_observation(self):
+    def _initial_observation(self) -> np.ndarray:
         # Gymnasium computes the first observation from the float32 start state, so its cos and
         # sin are float32 numpy ufuncs; reproduce that here rather than in float64.
         s = self.state

@@ -157,7 +157,7 @@ class CartPole(OkbcEnv):
             observe = observe_state
         self.compiled_task = CompiledTask(step, observe, self.max_steps)
 
-    def _initial_state(self, options):
+    def _initial_state(self, options: dict | None) -> np.ndarray:
         if self.variant == "gymnasium":
             low, high = reset_bounds(options, -0.05, 0.05)
             return self.np_random.uniform(low=low, high=high, size=(4,))

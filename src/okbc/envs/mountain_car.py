@@ -102,7 +102,7 @@ class MountainCar(OkbcEnv):
             self.max_steps,
         )
 
-    def _initial_state(self, options):
+    def _initial_state(self, options: dict | None) -> np.ndarray:
         if self.variant == "gymnasium":
             low, high = reset_bounds(options, -0.6, -0.4)
             return np.array([self.np_random.uniform(low=low, high=high), 0.0])

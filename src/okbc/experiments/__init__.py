@@ -16,7 +16,7 @@ _WHERE = {
 __all__ = ["Experiment", "Results", "load_results", "run_experiment"]
 
 
-def __getattr__(name: str):
+def __getattr__(name: str) -> object:
     if name not in _WHERE:
         raise AttributeError(f"module 'okbc.experiments' has no attribute {name!r}")
     return getattr(importlib.import_module(_WHERE[name]), name)

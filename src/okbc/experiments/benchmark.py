@@ -349,7 +349,9 @@ class Suite:
         }
 
 
-def experiment(task: Task, m: Method, setting: dict, runs: int, seed: int, protocol: Protocol):
+def experiment(
+    task: Task, m: Method, setting: dict, runs: int, seed: int, protocol: Protocol
+) -> Experiment:
     episodes = min(task.episodes, protocol.max_episodes or task.episodes)
     settings = {**task.settings, **task.basis_settings.get(m.basis, {}), **m.settings, **setting}
     return Experiment(

@@ -39,6 +39,8 @@ class Progress:
         self.runs, self.episodes, self.steps = done_runs, done_episodes, 0
         self.done_before = done_episodes
         self.start = self.last_log = time.monotonic()
+        if done_runs:
+            say(stream, f"{name}: {what} {done_runs}/{total_runs} were finished earlier: kept")
         tty = stream is not None and hasattr(stream, "isatty") and stream.isatty()
         self.bar = (
             tqdm(

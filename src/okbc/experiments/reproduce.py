@@ -148,7 +148,9 @@ TASKS = (
 )
 
 
-def experiment(task: Task, m: Method, settings: dict, runs: int, seed: int, label: str):
+def experiment(
+    task: Task, m: Method, settings: dict, runs: int, seed: int, label: str
+) -> Experiment:
     return Experiment(
         task=task.task,
         basis=m.basis,

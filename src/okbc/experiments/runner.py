@@ -50,7 +50,7 @@ from okbc._io import (
     remove_stale_temporaries,
 )
 from okbc._source import learning_code
-from okbc.agents import DivergenceError
+from okbc.agents import DivergenceError, LinearAgent
 from okbc.agents.base import RECORD_KEYS
 from okbc.experiments import _pool
 from okbc.experiments.config import Experiment, check_workers
@@ -199,7 +199,9 @@ def records_csv(run: int, records: dict[str, np.ndarray]) -> str:
     return buffer.getvalue()
 
 
-def learn_run(experiment: dict, run: int, progress=None):
+def learn_run(
+    experiment: dict, run: int, progress=None
+) -> tuple[LinearAgent, dict[str, np.ndarray]]:
     """Learn run ``run`` of an experiment; returns (agent, per-episode records).
 
     ``progress``, if given, receives ``(run, episodes, steps)`` every few episodes. A run that

@@ -45,6 +45,7 @@ import os
 import sys
 from concurrent.futures import FIRST_COMPLETED, wait
 from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -378,7 +379,7 @@ def _run_locally(pending: list[Unit], out: Path, workers: int | None, progress, 
         drain(pool.progress_queue, progress)
 
 
-def _import_distributed():
+def _import_distributed() -> ModuleType:
     try:
         import distributed
     except ImportError as exc:

@@ -1,0 +1,57 @@
+site_name: okbc
+site_description: Reinforcement learning with online basis construction
+repo_url: ""
+docs_dir: docs
+site_dir: site
+strict: true
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - content.code.copy
+plugins:
+  - search
+  - mkdocstrings:
+      handlers:
+        python:
+          paths: [src]
+          options:
+            docstring_style: numpy
+            members_order: source
+            show_source: false
+            show_root_heading: true
+            show_root_full_path: false
+            separate_signature: true
+            show_signature_annotations: true
+            merge_init_into_class: true
+            filters: ["!^_"]
+markdown_extensions:
+  - admonition
+  - tables
+  - toc:
+      permalink: true
+exclude_docs: |
+  results/online_basis/design.md
+validation:
+  omitted_files: warn
+  absolute_links: warn
+  unrecognized_links: warn
+  anchors: warn
+nav:
+  - Home: index.md
+  - Getting started: getting-started.md
+  - Command line: cli.md
+  - Files okbc reads: files.md
+  - Adding a learner or a basis: extending.md
+  - The paper's open choices: choices.md
+  - Performance: performance.md
+  - API reference:
+      - Learners: api/agents.md
+      - Bases: api/bases.md
+      - Tasks: api/envs.md
+      - Experiments: api/experiments.md
+  - Reports:
+      - The paper reproduced: results/REPORT.md
+      - The benchmark: results/BENCHMARK.md
+      - okbc's online basis: results/ONLINE_BASIS.md
+      - The sigma0 sweep: results/sigma0/README.md

@@ -300,6 +300,16 @@ def test_a_second_writer_is_refused_at_once_naming_the_holder(tmp_path):
     run_experiment(EXP, out, workers=1, stream=io.StringIO())  # free again
 
 
+def test_a_symlinked_lock_file_is_replaced_not_written_through(tmp_path):
+    target = tmp_path / "precious.txt"
+    target.write_text("keep me")
+    out = tmp_path / "race"
+    out.mkdir()
+    (out / ".okbc.lock").symlink_to(target)
+    run_experiment(EXP, out, workers=1, stream=io.StringIO())
+    assert target.read_text() == "keep me" and not (out / ".okbc.lock").is_symlink()
+
+
 def test_a_lock_left_by_a_killed_process_blocks_no_one(tmp_path):
     out = tmp_path / "race"
     holder = subprocess.Popen(

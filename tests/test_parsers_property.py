@@ -44,13 +44,17 @@ def okbc_error(exc: BaseException) -> bool:
 
 @RUNS
 @given(st.text(max_size=60))
-def test_a_set_value_is_data_or_a_string_or_too_deep(text):
+def test_a_set_value_is_its_json_or_the_text_itself_or_too_deep(text):
+    try:
+        expected = json.loads(text)
+    except (json.JSONDecodeError, RecursionError):
+        expected = text
     try:
         value = parse_value(text)
     except ValueError as exc:
         assert "deep" in str(exc)
-    else:
-        assert value == text or isinstance(value, int | float | bool | list | dict | str | None)
+    else:  # compared as JSON text: NaN is NaN
+        assert json.dumps(value) == json.dumps(expected)
 
 
 @RUNS

@@ -104,10 +104,8 @@ def open_regular(path: str | os.PathLike) -> IO[bytes]:
 def read_bytes(path: str | os.PathLike, limit: int = MAX_READ_BYTES) -> bytes:
     """The contents of the regular file ``path``, refused if it holds more than ``limit``
     bytes (checked before reading, and again while reading: the file may grow)."""
-    path = Path(path)
-    fd = _open_regular(path)
-    with os.fdopen(fd, "rb") as f:
-        size = os.fstat(fd).st_size
+    with open_regular(path) as f:
+        size = os.fstat(f.fileno()).st_size
         data = f.read(limit + 1) if size <= limit else b""
     if size > limit or len(data) > limit:
         raise FileRefusedError(
@@ -127,8 +125,7 @@ def read_text(path: str | os.PathLike, limit: int = MAX_READ_BYTES) -> str:
 
 def file_digest(path: str | os.PathLike) -> str:
     """SHA-256 of the regular file ``path``, read in blocks (any size)."""
-    fd = _open_regular(Path(path))
-    with os.fdopen(fd, "rb") as f:
+    with open_regular(path) as f:
         return hashlib.file_digest(f, "sha256").hexdigest()
 
 

@@ -58,7 +58,7 @@ COMMON_SETTINGS = (
 
 # What one episode reports, filled by the templates on both paths: adding a metric is a field
 # here and its line in record_step. The last three are for the agent's own checks, not records:
-# which state dimensions left the basis's bounds (a bit each; dimension 63 and up share the
+# which state dimensions left the basis's bounds (a bit each; dimensions 62 and up share the
 # last), and the lowest and highest scaled coordinate seen (the bounds scale to [0, 1]).
 EPISODE_RECORD = np.dtype(
     [

@@ -607,7 +607,6 @@ class LinearAgent:
                     f"{path}: meta n_features={n} is more than this basis ever has "
                     f"({basis.max_features})"
                 )
-            agent._allocate()
             # Capacity doubles only when the basis is full: never more than twice the features.
             largest = min(max(start, 2 * n), basis.max_features)
             arrays = archive.arrays(agent._file_layout(), (start, largest))

@@ -11,6 +11,7 @@ plain line says "ETA unknown" until a tenth of the episodes are done.
 
 from __future__ import annotations
 
+import queue
 import sys
 import time
 
@@ -101,6 +102,27 @@ class Progress:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+class DirectReports:
+    """The queue interface of ``learn_run``'s progress reports, in this process."""
+
+    def __init__(self, progress: Progress) -> None:
+        self.progress = progress
+
+    def put(self, message) -> None:
+        _, episodes, steps = message
+        self.progress.update(episodes=episodes, steps=steps)
+
+
+def drain(messages, progress) -> None:
+    """Pass every progress report the workers queued on to ``progress``."""
+    while True:
+        try:
+            _, episodes, steps = messages.get_nowait()
+        except queue.Empty:
+            return
+        progress.update(episodes=episodes, steps=steps)
 
 
 def clock(seconds: float) -> str:

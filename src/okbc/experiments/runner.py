@@ -29,7 +29,6 @@ import hashlib
 import io
 import json
 import os
-import queue
 import subprocess
 import sys
 from collections.abc import Callable, Iterator
@@ -54,7 +53,7 @@ from okbc.agents import DivergenceError, LinearAgent
 from okbc.agents.base import RECORD_KEYS
 from okbc.experiments import _pool
 from okbc.experiments.config import Experiment, check_workers
-from okbc.experiments.progress import Progress, say
+from okbc.experiments.progress import DirectReports, Progress, drain, say
 
 COLUMNS = ("run", *RECORD_KEYS)
 # Columns written as integers (``nan`` once a run has diverged); the rest as floats.
@@ -337,6 +336,8 @@ def hold_folders(folders: list[Path]) -> Iterator[None]:
     with contextlib.ExitStack() as stack:
         for folder in folders:
             folder.mkdir(parents=True, exist_ok=True)
+            if (folder / LOCK_FILE).is_symlink():  # okbc never makes one: replaced, not followed
+                (folder / LOCK_FILE).unlink()
             lock = filelock.FileLock(folder / LOCK_FILE, timeout=0, thread_local=False)
             try:
                 stack.enter_context(lock)
@@ -444,27 +445,6 @@ def _run_in_pool(pending: list[tuple[Experiment, Path, int]], workers: int, prog
                 future.result()  # a failed run raises here, with the worker's error
                 progress.update(runs=1)
         drain(pool.progress_queue, progress)
-
-
-class DirectReports:
-    """The queue interface of ``learn_run``'s progress reports, in this process."""
-
-    def __init__(self, progress: Progress) -> None:
-        self.progress = progress
-
-    def put(self, message) -> None:
-        _, episodes, steps = message
-        self.progress.update(episodes=episodes, steps=steps)
-
-
-def drain(messages, progress) -> None:
-    """Pass every progress report the workers queued on to ``progress``."""
-    while True:
-        try:
-            _, episodes, steps = messages.get_nowait()
-        except queue.Empty:
-            return
-        progress.update(episodes=episodes, steps=steps)
 
 
 def collect(exp: Experiment, out: Path) -> dict[str, np.ndarray]:

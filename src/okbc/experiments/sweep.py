@@ -61,14 +61,12 @@ from okbc.experiments.config import (
     check_workers,
     setting_defaults,
 )
-from okbc.experiments.progress import Progress, say
+from okbc.experiments.progress import DirectReports, Progress, drain, say
 from okbc.experiments.results import failure_steps
 from okbc.experiments.runner import (
     COLUMNS,
-    DirectReports,
     UnfinishedResultsError,
     claim_folder,
-    drain,
     hold_folders,
     learn_run,
     parse_run,
@@ -133,7 +131,7 @@ class Sweep:
             raise ValueError("the sweep is empty: give a [grid] of settings and/or [[points]]")
         if "runs" in self.base:
             raise ValueError("a sweep's base experiment takes no 'runs': set 'seeds' instead")
-        check_depth(self.to_dict(), "the sweep")
+        check_depth([self.base, self.grid, self.points], "the sweep")  # before asdict recurses
         count = math.prod(len(values) for values in self.grid.values()) if self.grid else 0
         count += len(self.points)
         split = "split it into several sweeps (files and folders)"

@@ -18,6 +18,7 @@ from okbc.agents import DivergenceError, SarsaLambda, sarsa_lambda
 from okbc.agents import _kernels as K
 from okbc.agents.base import AgentFileError
 from okbc.bases import Fourier, KernelClustering
+from okbc.bases.base import row_list
 
 
 def settings(**overrides):
@@ -37,13 +38,16 @@ def settings(**overrides):
 
 
 def sarsa_update(phi_s, a, w, e, scale, settings, phi_next=None, a_next=-1, reward=0.0):
-    """SARSA(lambda)'s update kernel on hand-made arrays (terminal when phi_next is None)."""
+    """SARSA(lambda)'s update kernel on hand-made arrays (terminal when phi_next is None),
+    every row active and the features with a trace on the trace list."""
     terminated = phi_next is None
     phi_next = np.zeros_like(phi_s) if terminated else phi_next
     n = phi_s.shape[0]
+    every_row, traced = row_list(range(n), n), row_list(np.flatnonzero(e), n)
     return sarsa_lambda.update(
-        (e,), w, scale, phi_s, a, phi_next, a_next, n, reward, terminated, settings
-    )
+        (e, traced), w, scale, phi_s, every_row, a, phi_next, every_row, a_next, n, reward,
+        terminated, settings,
+    )  # fmt: skip
 
 
 def test_one_sarsa_lambda_update_by_hand():
@@ -74,10 +78,9 @@ def fourier_transition(terminated):
     basis = Fourier(order=1)
     basis.bind(spaces.Box(np.zeros(1), np.ones(1), dtype=np.float64), 2)
     w = np.array([0.5, 1.0, -1.0, 2.0])
-    e = np.ones(4)
-    phi_s = np.zeros((4, 2))
+    e, traced = np.ones(4), row_list(range(4), 4)
     s, s_next = np.array([0.0]), np.array([1.0])
-    basis.kernels.features(basis.state, 4, s, phi_s)
+    phi_s, active_s = basis.feature_matrix(s)
     record = np.zeros(1, dtype=K.EPISODE_RECORD)
     episode = K.specialize(basis.kernels, SarsaLambda.kernels)
     out = episode.transition(
@@ -85,9 +88,11 @@ def fourier_transition(terminated):
         4,
         w,
         basis.step_scale(),
-        (e,),
+        (e, traced),
         phi_s,
+        active_s,
         np.zeros((4, 2)),
+        row_list([], 4),
         np.zeros(2),
         s,
         0,
@@ -99,7 +104,7 @@ def fourier_transition(terminated):
         settings(gamma=1.0, lam=0.9, alpha=0.1),
         np.zeros(1, np.uint64),
     )
-    return out, e, record, episode, basis
+    return out, (e, traced), record, episode, basis
 
 
 def test_termination_does_not_bootstrap():
@@ -112,17 +117,18 @@ def test_termination_does_not_bootstrap():
 
 
 def test_other_steps_bootstrap_and_the_next_episode_clears_the_traces():
-    (a_next, n, delta), e, _, episode, basis = fourier_transition(terminated=False)
+    (a_next, n, delta), (e, traced), _, episode, basis = fourier_transition(terminated=False)
     q_next = {0: 0.5 - 1.0, 1: -1.0 - 2.0}  # phi(1) = (cos 0, cos pi) = (1, -1)
     assert a_next == 0  # greedy: Q(s', 0) = -0.5 > Q(s', 1) = -3
     assert delta == pytest.approx(-1.0 + q_next[0] - 1.5)
     assert e.any()
     w = np.zeros(4)
     episode.begin_episode(
-        basis.state, n, w, (e,), np.zeros((4, 2)), np.zeros(2), np.array([0.5]),
-        settings(), np.zeros(1, np.uint64),
+        basis.state, n, w, (e, traced), np.zeros((4, 2)), row_list([], 4), np.zeros(2),
+        np.array([0.5]), settings(), np.zeros(1, np.uint64),
     )  # fmt: skip
     np.testing.assert_array_equal(e, 0.0)
+    assert traced[0] == 0
 
 
 def test_compiled_okbc_task_equals_generic_path_on_gymnasiums_own_env():
@@ -280,9 +286,7 @@ def test_the_2009_rlglue_fourier_agent_by_hand_over_three_steps():
     p = settings(alpha=0.01, gamma=1.0, lam=0.9, epsilon=0.01)
     for t in range(3):
         (s, a, r, _), (s_next, a_next, _, terminated) = path[t], path[t + 1]
-        phi_s, phi_next = np.zeros((n, 3)), np.zeros((n, 3))
-        basis.kernels.features(basis.state, n, s, phi_s)
-        basis.kernels.features(basis.state, n, s_next, phi_next)
+        phi_s, phi_next = basis.feature_matrix(s)[0], basis.feature_matrix(s_next)[0]
         if terminated:
             sarsa_update(phi_s, a, w, e, scale, p, reward=r)
         else:
@@ -389,5 +393,16 @@ def test_q_values_sum_each_action_as_q_value_does(n_actions):
     rng = np.random.default_rng(n_actions)
     phi, w = rng.normal(size=(50, n_actions)), rng.normal(size=50)
     q = np.full(n_actions, np.nan)
-    K.q_values(phi, 37, w, q)
-    assert [q[a] for a in range(n_actions)] == [K.q_value(phi, 37, w, a) for a in range(n_actions)]
+    rows = row_list(range(37), 50)
+    K.q_values(phi, rows, w, q)
+    assert [q[a] for a in range(n_actions)] == [
+        K.q_value(phi, rows, w, a) for a in range(n_actions)
+    ]
+    # a sum over the listed rows is the sum over every row, to the bit, when the rows left out
+    # are zero: the sparse bases' promise
+    phi[rng.random(50) < 0.5] = 0.0
+    phi[37:] = 0.0
+    nonzero = row_list(np.flatnonzero(phi.any(axis=1)), 50)
+    sequential = [sum(phi[f, a] * w[f] for f in range(50)) for a in range(n_actions)]
+    K.q_values(phi, nonzero, w, q)
+    assert list(q) == sequential and nonzero[0] < 37

@@ -5,11 +5,14 @@ from __future__ import annotations
 import itertools
 import math
 
+import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium import spaces
 
-from okbc.bases import Fourier, KernelClustering
+import okbc  # noqa: F401
+from okbc.agents import SarsaLambda
+from okbc.bases import BASES, Fourier, KernelClustering
 from okbc.bases import kernel_clustering as kc
 
 UNIT_2D = spaces.Box(np.zeros(2), np.ones(2), dtype=np.float64)
@@ -22,16 +25,14 @@ def bound_clustering(n_actions=3, **params):
 
 
 def phi_of(basis, s):
-    phi = np.zeros((basis.capacity, basis.n_actions))
-    basis.kernels.features(basis.state, basis.n_features, np.asarray(s, dtype=float), phi)
-    return phi
+    return basis.feature_matrix(s)[0]
 
 
 def visit(basis, s, a):
     """One clustering step for (s, a), as the agent does it; returns the changed index."""
     s = np.asarray(s, dtype=float)
-    phi = phi_of(basis, s)
-    basis.n_features, first, last = kc.adapt(basis.state, basis.n_features, s, a, phi, 0.0)
+    phi, active = basis.feature_matrix(s)
+    basis.n_features, first, last = kc.adapt(basis.state, basis.n_features, s, a, phi, active, 0.0)
     assert last == first + 1  # one cluster changes per visit
     return first
 
@@ -55,10 +56,11 @@ def test_features_are_eq_10_times_eq_11_and_refresh_gives_the_same_bits():
     np.testing.assert_allclose(phi[:n], expected, rtol=1e-14, atol=1e-300)
     # the vectorised pass over all clusters and the one-cluster refresh add the same terms
     # in the same order: a visit refreshes one row, and both paths must agree to the bit
-    rows = np.zeros_like(phi)
+    rows, active = np.zeros_like(phi), np.zeros(len(phi) + 1, dtype=np.int64)
     for j in range(n):
-        kc.refresh(basis.state, j, s, rows)
+        kc.refresh(basis.state, j, s, rows, active)
     assert np.array_equal(rows[:n], phi[:n])
+    assert np.array_equal(active, basis.feature_matrix(s)[1])  # every kernel here is > 0
     # stored one row per dimension, saved one row per cluster, as ever
     saved = basis.arrays()
     assert all(np.array_equal(saved[k][:n], arrays[k]) for k in arrays)
@@ -172,8 +174,8 @@ def test_fourier_features_against_the_formula():
         assert phi[i, 1] == 0.0 and phi[block + i, 0] == 0.0
         norm = math.sqrt(sum(ci * ci for ci in c))
         assert basis.step_scale()[i] == pytest.approx(1.0 / norm if norm else 1.0)
-    one = np.zeros_like(phi)
-    basis.kernels.refresh(basis.state, block + 5, s, one)  # refresh agrees with features
+    one, active = np.zeros_like(phi), np.zeros(len(phi) + 1, dtype=np.int64)
+    basis.kernels.refresh(basis.state, block + 5, s, one, active)  # agrees with features
     np.testing.assert_array_equal(one[block + 5], phi[block + 5])
 
 
@@ -206,3 +208,36 @@ def test_unbounded_observations_need_state_bounds():
     basis.bind(space, 2)
     with pytest.raises(ValueError, match="state_bounds has 2 pairs but observations have 4"):
         Fourier(state_bounds=[(-1, 1)] * 2).bind(space, 2)
+
+
+@pytest.mark.parametrize(
+    ("name", "params"),
+    [
+        ("kernel_clustering", {"sigma0": 0.01}),  # narrow: many kernels exactly 0
+        ("kernel_clustering", {}),
+        ("state_clustering", {"width": 0.02}),
+        ("state_clustering", {"normalized": True}),
+        ("fourier", {}),
+        ("rbf", {}),
+        ("tile_coding", {}),
+        ("tile_coding", {"memory_size": 64}),  # collisions
+    ],
+)
+def test_features_list_their_active_rows_and_clear_the_last_ones(name, params):
+    """The sparse contract every learner relies on: phi is zero outside the listed rows, which
+    are ascending and distinct, whatever the buffers held before."""
+    agent = SarsaLambda(gym.make("okbc/MountainCar-RLGlue-v0"), BASES[name](**params), seed=1)
+    agent.learn(episodes=2, max_episode_steps=400)
+    basis = agent.basis
+    rng = np.random.default_rng(7)
+    phi, active = basis.feature_matrix(rng.random(2))
+    for s in rng.random((30, 2)):
+        basis.kernels.features(basis.state, basis.n_features, s, phi, active)
+        fresh, listed = basis.feature_matrix(s)
+        assert np.array_equal(phi, fresh)
+        rows = active[1 : active[0] + 1]
+        assert np.array_equal(active[: active[0] + 1], listed[: listed[0] + 1])
+        assert (np.diff(rows) > 0).all() and (rows < basis.n_features).all()
+        assert set(np.flatnonzero(phi.any(axis=1))) <= set(rows)
+    if name == "tile_coding":  # a sparse basis lists what it uses, not everything
+        assert active[0] <= basis.n_tilings * basis.n_actions < basis.n_features

@@ -55,8 +55,14 @@ def every_array(agent: LinearAgent) -> dict[str, np.ndarray]:
     arrays = {
         f"basis.{k}": v[: n * v.shape[0] // capacity] for k, v in agent.basis.arrays().items()
     }
-    arrays.update({f"learner.{k}": v for k, v in agent.arrays.items()})
+    for name, array in agent.arrays.items():
+        if name in agent.scratch_names:  # a list whose order is free: its entries, sorted
+            array = np.sort(array[1 : array[0] + 1]) if array[0] >= 0 else array[:1]
+        arrays[f"learner.{name}"] = array
     arrays.update(w=agent.w[:n], scale=agent.scale[:n], rng=agent._rng)
+    traced = arrays.get("learner.traced", [-1])
+    if list(traced) != [-1]:  # a trace list holds exactly the features with a trace
+        assert list(traced) == list(np.flatnonzero(agent.arrays["e"]))
     return arrays
 
 
@@ -121,7 +127,8 @@ def test_growth_into_doubling_capacity_changes_no_number(learner, basis):
     expected = min(first * 2**doublings, small.basis.max_features)
     assert small.w.shape[0] == small.basis.capacity == expected
     for name, array in small.arrays.items():
-        assert array.ndim == 0 or array.shape[0] in (1, small.w.shape[0]), name
+        rows = array.shape[0] - (name in small.scratch_names) if array.ndim else 1
+        assert rows in (1, small.w.shape[0]), name  # a list holds its count first
     assert_same_agent(small, large)
 
 

@@ -52,13 +52,11 @@ def test_solved_weights_are_the_direct_lstdq_solution_on_a_batch():
     for t in range(batch):
         s, s_next = rng.random(2), rng.random(2)
         a, reward, terminated = int(rng.integers(m)), float(rng.normal()), t % 17 == 16
-        phi_s = np.zeros((n, m))
-        phi_next = np.zeros((n, m))
-        basis.kernels.features(basis.state, n, s, phi_s)
-        basis.kernels.features(basis.state, n, s_next, phi_next)
+        phi_s, active_s = basis.feature_matrix(s)
+        phi_next, active_next = basis.feature_matrix(s_next)
         online_lspi.update(
-            arrays, w, np.ones(n), phi_s, a, phi_next, -1, n, reward, terminated,
-            learner_settings,
+            arrays, w, np.ones(n), phi_s, active_s, a, phi_next, active_next, -1, n, reward,
+            terminated, learner_settings,
         )  # fmt: skip
         # the same transition, by hand
         u = fourier_features(basis.coefficients, s, m)[:, a]

@@ -18,9 +18,7 @@ def bound(basis, dims=2, actions=3):
 
 
 def features(basis, s):
-    phi = np.zeros((basis.n_features, basis.n_actions))
-    basis.kernels.features(basis.state, basis.n_features, np.asarray(s, dtype=float), phi)
-    return phi
+    return basis.feature_matrix(s)[0]
 
 
 def by_hand(s, n_centers, width, normalized):
@@ -43,8 +41,8 @@ def test_features_are_gaussians_on_a_grid_per_action(normalized, width):
         assert not np.delete(phi[:, a], np.s_[16 * a : 16 * (a + 1)]).any()
     if normalized:
         np.testing.assert_allclose(phi.sum(axis=0), 1.0)
-    row = np.zeros_like(phi)
-    basis.kernels.refresh(basis.state, 20, s, row)
+    row, active = np.zeros_like(phi), np.zeros(len(phi) + 1, dtype=np.int64)
+    basis.kernels.refresh(basis.state, 20, s, row, active)
     np.testing.assert_array_equal(row[20], phi[20])
 
 

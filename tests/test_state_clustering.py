@@ -23,15 +23,14 @@ def bound(n_dims=2, **kwargs) -> StateClustering:
 
 
 def phi_of(basis, s):
-    phi = np.zeros((basis.capacity, N_ACTIONS))
-    basis.kernels.features(basis.state, basis.n_features, np.asarray(s, dtype=float), phi)
-    return phi
+    return basis.feature_matrix(s)[0]
 
 
 def visit(basis, s, a=0):
     """One adaptation to s, as the agent does it; returns the changed range."""
     s = np.asarray(s, dtype=float)
-    n, first, last = sc.adapt(basis.state, basis.n_features, s, a, phi_of(basis, s), 0.0)
+    phi, active = basis.feature_matrix(s)
+    n, first, last = sc.adapt(basis.state, basis.n_features, s, a, phi, active, 0.0)
     basis.n_features = n
     return first, last
 
@@ -93,8 +92,8 @@ def test_normalized_features_sum_to_one_and_all_change_when_a_centre_appears():
     phi = phi_of(basis, [0.4, 0.5])
     np.testing.assert_allclose(phi[: basis.n_features].sum(axis=0), 1.0, rtol=1e-14)
     for f in range(basis.n_features):  # refresh gives the same row as features
-        row = np.zeros_like(phi)
-        sc.refresh(basis.state, f, np.array([0.4, 0.5]), row)
+        row, active = np.zeros_like(phi), np.zeros(len(phi) + 1, dtype=np.int64)
+        sc.refresh(basis.state, f, np.array([0.4, 0.5]), row, active)
         np.testing.assert_array_equal(row[f], phi[f])
 
 
@@ -108,18 +107,20 @@ def test_continuous_new_weights_leave_q_unchanged_where_a_centre_is_created(norm
     agent.basis.bind(spaces.Box(np.zeros(2), np.ones(2), dtype=np.float64), N_ACTIONS)
     agent._allocate()
     episode, settings = agent._episode, agent.settings
-    phi, q, w = agent._phi[0], agent._q, agent.w
+    (phi, active, *_), q, w = agent._phi, agent._q, agent.w
     n = 0
     rng = np.random.default_rng(0)
     for s in rng.uniform(0.3, 0.7, (40, 2)):
         w[:n] = rng.normal(size=n)
-        basis.kernels.features(basis.state, n, s, phi)
+        basis.kernels.features(basis.state, n, s, phi, active)
         q_before = np.array([phi[:n, a] @ w[:n] for a in range(N_ACTIONS)])
         q[:] = q_before
-        n_new = episode.visit(basis.state, n, s, 0, phi, q, w, 0.0, settings, agent._rng, s, None)
+        n_new = episode.visit(
+            basis.state, n, s, 0, phi, active, q, w, 0.0, settings, agent._rng, s, None, None
+        )
         if n_new > n:
-            after = np.zeros_like(phi)
-            basis.kernels.features(basis.state, n_new, s, after)
+            basis.n_features = n_new
+            after = basis.feature_matrix(s)[0]
             q_after = [after[:n_new, a] @ w[:n_new] for a in range(N_ACTIONS)]
             np.testing.assert_allclose(q_after, q_before, rtol=1e-12, atol=1e-12)
         n = basis.n_features = n_new

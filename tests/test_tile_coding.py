@@ -36,9 +36,7 @@ def bound(basis, dims, actions):
 
 
 def active(basis, s):
-    phi = np.zeros((basis.n_features, basis.n_actions))
-    basis.kernels.features(basis.state, basis.n_features, np.asarray(s, dtype=float), phi)
-    return phi
+    return basis.feature_matrix(s)[0]
 
 
 @pytest.mark.parametrize(("n_tilings", "n_tiles", "dims"), [(8, 8, 2), (4, 5, 3), (8, 3, 4)])
@@ -71,10 +69,14 @@ def test_features_are_binary_with_one_tile_per_tiling_and_action():
     assert (phi.sum(axis=0) == 8).all()
     blocks = [set(np.flatnonzero(phi[:, a]) // (basis.n_features // 3)) for a in range(3)]
     assert blocks == [{0}, {1}, {2}]  # each action its own features
-    row = np.zeros_like(phi)
+    row, rows = np.zeros_like(phi), np.zeros(len(phi) + 1, dtype=np.int64)
     j = int(np.flatnonzero(phi[:, 1])[3])
-    basis.kernels.refresh(basis.state, j, np.array([0.3, 0.7]), row)
+    basis.kernels.refresh(basis.state, j, np.array([0.3, 0.7]), row, rows)
     np.testing.assert_array_equal(row[j], phi[j])
+    assert list(rows[: rows[0] + 1]) == [1, j]
+    # 8 tilings x 3 actions listed, ascending: the learners touch these 24 rows only
+    listed = basis.feature_matrix([0.3, 0.7])[1]
+    assert list(listed[1 : listed[0] + 1]) == sorted(np.flatnonzero(phi.any(axis=1)))
 
 
 def test_nearby_states_share_tiles_and_far_ones_none():
@@ -93,9 +95,10 @@ def test_each_weight_moves_by_alpha_over_n_tilings():
     agent = SarsaLambda(gym.make("okbc/MountainCar-v0"), TileCoding(8, 8), alpha=1.2, lam=0.0)
     np.testing.assert_array_equal(agent.scale, 1 / 8)
     n = agent.basis.n_features
-    phi = active(agent.basis, [0.4, 0.5])
+    phi, rows = agent.basis.feature_matrix([0.4, 0.5])
+    learner = (agent.arrays["e"], agent.arrays["traced"])
     sarsa_lambda.update(
-        (agent.arrays["e"],), agent.w, agent.scale, phi, 0, phi, -1, n, -1.0, True, agent.settings
+        learner, agent.w, agent.scale, phi, rows, 0, phi, rows, -1, n, -1.0, True, agent.settings
     )  # a terminal step from w = 0: delta = -1
     np.testing.assert_allclose(agent.w[phi[:, 0] == 1], 1.2 / 8 * -1.0)
     assert np.count_nonzero(agent.w) == 8

@@ -10,6 +10,9 @@ import okbc  # noqa: F401
 from okbc.agents import SarsaLambda, TrueOnlineSarsaLambda, true_online_sarsa
 from okbc.agents import _kernels as K
 from okbc.bases import Fourier, KernelClustering
+from okbc.bases.base import row_list
+
+EVERY_ROW = row_list(range(3), 3)  # hand-made dense features: all three rows active
 
 
 def settings(alpha, gamma, lam, normalize_alpha=False):
@@ -42,7 +45,7 @@ def test_three_updates_equal_van_seijens_algorithm_by_hand():
     actions, rewards = [0, 1, 0, 1], [-1.0, 0.5, 2.0]
     terminal = [False, False, True]
     w = np.array([0.3, -0.2, 0.1])
-    e, q_old = np.zeros(3), np.zeros(1)
+    e, q_old, traced = np.zeros(3), np.zeros(1), row_list([], 3)
     ours = w.copy()
     z, w_hand, q_old_hand = np.zeros(3), w.copy(), 0.0  # z: the trace with step sizes inside
     for t in range(3):
@@ -54,8 +57,8 @@ def test_three_updates_equal_van_seijens_algorithm_by_hand():
         w_hand = w_hand + (delta_hand + q - q_old_hand) * z - (q - q_old_hand) * step * phi
         q_old_hand = q_next
         delta = true_online_sarsa.update(
-            (e, q_old), ours, scale, phis[t], a, phis[t + 1], actions[t + 1], 3,
-            rewards[t], terminal[t], settings(alpha, gamma, lam),
+            (e, q_old, traced), ours, scale, phis[t], EVERY_ROW, a, phis[t + 1], EVERY_ROW,
+            actions[t + 1], 3, rewards[t], terminal[t], settings(alpha, gamma, lam),
         )  # fmt: skip
         assert delta == pytest.approx(delta_hand, rel=1e-12)
         np.testing.assert_allclose(ours, w_hand, rtol=1e-12)
@@ -132,8 +135,10 @@ def test_a_normalized_step_is_the_plain_one_at_alpha_over_phi_squared():
     weights = {}
     for alpha, normalize_alpha in ((0.2, True), (0.2 / norm, False)):
         w, e, q_old = np.array([0.1, 0.2, -0.3]), np.array([0.5, 0.0, 0.1]), np.array([0.05])
+        traced = row_list(np.flatnonzero(e), 3)  # the features with a trace
         true_online_sarsa.update(
-            (e, q_old), w, np.ones(3), phis, 0, phis, 1, 3, -1.0, False,
+            (e, q_old, traced), w, np.ones(3), phis, EVERY_ROW, 0, phis, EVERY_ROW, 1, 3, -1.0,
+            False,
             settings(alpha, 0.9, 0.8, normalize_alpha),
         )  # fmt: skip
         weights[normalize_alpha] = w

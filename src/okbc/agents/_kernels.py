@@ -24,7 +24,8 @@ The templates call three families of kernels by name, bound by :func:`specialize
 :func:`specialize` compiles a copy of the templates in which these names are one basis's,
 one learner's and one task's functions, so every call is direct (a function passed as an
 argument costs microseconds of dispatch per call). ``phi`` arrays have shape
-(capacity, n_actions).
+(capacity, n_actions); each travels with its ``active`` list of rows
+(:mod:`okbc.bases.base`), and every sum over features runs over that list.
 """
 
 from __future__ import annotations
@@ -41,7 +42,7 @@ import numpy as np
 from okbc import _source
 from okbc._jit import njit
 from okbc._rng import integer, uniform
-from okbc.bases.base import BasisKernels, grow_rows, scale_state
+from okbc.bases.base import BasisKernels, every_row, grow_rows, scale_state
 
 NEW_WEIGHT_CODES = {"zero": 0, "random": 1, "q": 2}
 STATUS_OK, STATUS_DIVERGED = 0, 1
@@ -80,11 +81,13 @@ class LearnerKernels(NamedTuple):
 
     ``begin(arrays, settings)``
         Start of an episode (clear the traces).
-    ``update(arrays, w, scale, phi_s, a, phi_next, a_next, n, reward, terminated, settings)``
+    ``update(arrays, w, scale, phi_s, active_s, a, phi_next, active_next, a_next, n, reward,
+    terminated, settings)``
         Learn from (s, a, r, s', a'): change ``w[:n]`` (per-feature step multipliers
         ``scale``) and the learner's arrays; returns the TD error. ``phi_s[:, a]`` is
-        phi(s, a), ``phi_next[:, a_next]`` is phi(s', a'); when ``terminated`` there is no
-        s' (``a_next`` is -1) and nothing to bootstrap from.
+        phi(s, a), ``phi_next[:, a_next]`` is phi(s', a'), each non-zero only on its
+        ``active`` rows; when ``terminated`` there is no s' (``a_next`` is -1) and nothing to
+        bootstrap from.
     ``grow(arrays, capacity, settings) -> arrays``
         The same arrays with room for ``capacity`` features (new entries start as for a new
         feature: zero traces, zero statistics).
@@ -112,23 +115,29 @@ def make_settings(fields: tuple, **values) -> np.ndarray:
 
 
 @njit(cache=True)
-def q_value(phi, n, w, a):
+def q_value(phi, active, w, a):
+    """Q(s, a) = phi(s, a)^T w, over the active rows in ascending order (the terms a sum over
+    every row adds, in its order: the rows left out contribute exact zeros)."""
     total = 0.0
-    for f in range(n):
+    dense = every_row(active)
+    for k in range(active[0]):
+        f = k if dense else active[k + 1]
         total += phi[f, a] * w[f]
     return total
 
 
 @njit(cache=True)
-def q_values(phi, n, w, q):
-    """Q(s, a) = phi(s, a)^T w for every action (Eq. 5), three actions per pass over the
-    features with each sum in a register (accumulating in ``q`` goes through memory at every
-    term); each sum adds the same terms in the same order as :func:`q_value`."""
+def q_values(phi, active, w, q):
+    """Q(s, a) for every action (Eq. 5), three actions per pass over the active rows with each
+    sum in a register (accumulating in ``q`` goes through memory at every term); each sum adds
+    the same terms in the same order as :func:`q_value`."""
     last = q.shape[0] - 1
+    dense = every_row(active)
     for a0 in range(0, last + 1, 3):
         a1, a2 = min(a0 + 1, last), min(a0 + 2, last)  # repeats the last action at the end
         q0 = q1 = q2 = 0.0
-        for f in range(n):
+        for k in range(active[0]):
+            f = k if dense else active[k + 1]
             q0 += phi[f, a0] * w[f]
             q1 += phi[f, a1] * w[f]
             q2 += phi[f, a2] * w[f]
@@ -136,7 +145,7 @@ def q_values(phi, n, w, q):
 
 
 @njit(cache=True)
-def step_size(settings, phi, n, a):
+def step_size(settings, phi, active, a):
     """The learner's alpha, or with ``normalize_alpha`` alpha / phi(s, a)^T phi(s, a) (the
     normalised LMS step: the update moves Q(s, a) by the same fraction of the TD error whatever
     the features' norm, as a growing basis changes it)."""
@@ -144,9 +153,48 @@ def step_size(settings, phi, n, a):
     if not p.normalize_alpha:
         return p.alpha
     norm = 0.0
-    for f in range(n):
+    dense = every_row(active)
+    for k in range(active[0]):
+        f = k if dense else active[k + 1]
         norm += phi[f, a] * phi[f, a]
     return p.alpha / norm if norm > 0.0 else p.alpha
+
+
+@njit(cache=True)
+def trace_rows(e, traced, phi, active, a):
+    """Put on the trace list ``traced`` (count first, as ``active``) every feature active for
+    action ``a`` that is not on it. The list holds exactly the features whose trace is not 0,
+    so these are the ones whose trace is 0; afterwards it holds every feature whose trace this
+    step can change (the others decay from 0 to 0). Learners that keep one update only the
+    listed features, and drop those whose trace became 0 (:func:`untrace`)."""
+    count = traced[0]
+    for k in range(1, active[0] + 1):
+        f = active[k]
+        if e[f] == 0.0 and phi[f, a] != 0.0:
+            count += 1
+            traced[count] = f
+    traced[0] = count
+
+
+@njit(cache=True)
+def traces_are_dense(traced, n):
+    """Whether the learner should update every feature, in order: once most features carry a
+    trace (a dense basis's all do), a pass over all n costs less than the list's indirection.
+    The list is then marked as holding every feature (count -1) until the episode ends."""
+    if 2 * traced[0] > n:
+        traced[0] = -1
+    return traced[0] < 0
+
+
+@njit(cache=True)
+def untrace(e, traced, k):
+    """Drop entry ``k`` of the trace list if its trace is 0; the next entry to visit (the
+    order of the list is free: each feature's update is its own)."""
+    if e[traced[k]] != 0.0:
+        return k + 1
+    traced[k] = traced[traced[0]]
+    traced[0] -= 1
+    return k
 
 
 @njit(cache=True)
@@ -155,13 +203,14 @@ def select_action(q, epsilon, rng):
     n_actions = q.shape[0]
     if epsilon > 0.0 and uniform(rng) < epsilon:
         return integer(rng, n_actions)
-    best = q.max()
-    ties = 0
-    for a in range(n_actions):
-        if q[a] == best:
+    best, ties, first = q[0], 1, 0  # loops, not q.max(): a second of compiling saved
+    for a in range(1, n_actions):
+        if q[a] > best:
+            best, ties, first = q[a], 1, a
+        elif q[a] == best:
             ties += 1
     if ties == 1:
-        return q.argmax()
+        return first
     pick = integer(rng, ties)
     for a in range(n_actions):
         if q[a] == best:
@@ -197,7 +246,9 @@ def record_step(record, reward, delta):
     r.mean_abs_td_error += (abs(delta) - r.mean_abs_td_error) / r.steps
 
 
-def visit(basis, n, s, a, phi_s, q, w, delta, settings, rng, s_prev, phi_prev):
+def visit(
+    basis, n, s, a, phi_s, active_s, q, w, delta, settings, rng, s_prev, phi_prev, active_prev
+):
     """Let the basis adapt to x = (s, a) (Algorithm 1, lines 5-12); returns the new size.
 
     ``q`` holds Q(s, .) before the visit and ``delta`` the latest TD error (for a basis that
@@ -205,16 +256,16 @@ def visit(basis, n, s, a, phi_s, q, w, delta, settings, rng, s_prev, phi_prev):
     ``phi_prev`` is given (Algorithm 1's order), in ``phi_prev`` at ``s_prev``, so that the
     update sees the basis after the visit; each created feature gets its weight (line 8).
     """
-    n_new, first, last = adapt(basis, n, s, a, phi_s, delta)
+    n_new, first, last = adapt(basis, n, s, a, phi_s, active_s, delta)
     if first == 0 and last == n_new > 1:  # all changed (normalised features): one pass
-        features(basis, n_new, s, phi_s)
+        features(basis, n_new, s, phi_s, active_s)
         if phi_prev is not None:
-            features(basis, n_new, s_prev, phi_prev)
+            features(basis, n_new, s_prev, phi_prev, active_prev)
     else:
         for f in range(first, last):
-            refresh(basis, f, s, phi_s)
+            refresh(basis, f, s, phi_s, active_s)
             if phi_prev is not None:
-                refresh(basis, f, s_prev, phi_prev)
+                refresh(basis, f, s_prev, phi_prev, active_prev)
     p = settings[0]
     for f in range(n, n_new):
         if p.new_weight == 1:
@@ -239,13 +290,13 @@ def feature_action(phi, f, a):
     return a
 
 
-def begin_episode(basis, n, w, learner, phi_s, q, s, settings, rng):
+def begin_episode(basis, n, w, learner, phi_s, active_s, q, s, settings, rng):
     """Start the learner's episode, choose the first action, visit the first pair; (a, n)."""
     learner_begin(learner, settings)
-    features(basis, n, s, phi_s)
-    q_values(phi_s, n, w, q)
+    features(basis, n, s, phi_s, active_s)
+    q_values(phi_s, active_s, w, q)
     a = select_action(q, learner_exploration(learner, settings), rng)
-    n = visit(basis, n, s, a, phi_s, q, w, 0.0, settings, rng, s, None)
+    n = visit(basis, n, s, a, phi_s, active_s, q, w, 0.0, settings, rng, s, None, None)
     return a, n
 
 
@@ -256,7 +307,9 @@ def transition(
     scale,
     learner,
     phi_s,
+    active_s,
     phi_next,
+    active_next,
     q,
     s,
     a,
@@ -268,7 +321,8 @@ def transition(
     settings,
     rng,
 ):
-    """Learn from (s, a, r, s'); returns (a', n, delta). ``phi_next`` receives phi(s', .).
+    """Learn from (s, a, r, s'); returns (a', n, delta). ``phi_next`` and ``active_next``
+    receive phi(s', .).
 
     Terminated: no bootstrap. Truncated is not this function's business: it bootstraps from
     Q(s', a') like any other step, and the next episode's ``begin`` clears the traces. The
@@ -276,24 +330,35 @@ def transition(
     (``cluster_first``: ``last_delta``, 0 on the first), with this one's otherwise.
     """
     if terminated:
-        delta = learner_update(learner, w, scale, phi_s, a, phi_next, -1, n, reward, True, settings)
+        delta = learner_update(
+            learner, w, scale, phi_s, active_s, a, phi_next, active_next, -1, n, reward, True,
+            settings,
+        )  # fmt: skip
         record_step(record, reward, delta)
         return -1, n, delta
     record_state(record, s_next)  # a terminal state's features are never used: not checked
-    features(basis, n, s_next, phi_next)
-    q_values(phi_next, n, w, q)
+    features(basis, n, s_next, phi_next, active_next)
+    q_values(phi_next, active_next, w, q)
     a_next = select_action(q, learner_exploration(learner, settings), rng)
     p = settings[0]
     if p.cluster_first:
-        n = visit(basis, n, s_next, a_next, phi_next, q, w, last_delta, settings, rng, s, phi_s)
+        n = visit(
+            basis, n, s_next, a_next, phi_next, active_next, q, w, last_delta, settings, rng,
+            s, phi_s, active_s,
+        )  # fmt: skip
         delta = learner_update(
-            learner, w, scale, phi_s, a, phi_next, a_next, n, reward, False, settings
-        )
+            learner, w, scale, phi_s, active_s, a, phi_next, active_next, a_next, n, reward,
+            False, settings,
+        )  # fmt: skip
     else:
         delta = learner_update(
-            learner, w, scale, phi_s, a, phi_next, a_next, n, reward, False, settings
-        )
-        n = visit(basis, n, s_next, a_next, phi_next, q, w, delta, settings, rng, s_next, None)
+            learner, w, scale, phi_s, active_s, a, phi_next, active_next, a_next, n, reward,
+            False, settings,
+        )  # fmt: skip
+        n = visit(
+            basis, n, s_next, a_next, phi_next, active_next, q, w, delta, settings, rng,
+            s_next, None, None,
+        )  # fmt: skip
     record_step(record, reward, delta)
     return a_next, n, delta
 
@@ -304,11 +369,12 @@ def is_full(n, capacity, max_features):
     return n == capacity < max_features
 
 
-def make_room(basis, max_features, w, scale, learner, phi_s, phi_next, settings):
+def make_room(basis, max_features, w, scale, learner, phi_s, active_s, phi_next, active_next,
+              settings):  # fmt: skip
     """Double the capacity of the basis and, with it, of every array the agent has.
 
-    Returns the new (basis, w, scale, learner, phi_s, phi_next); the caller asks
-    :func:`is_full` first.
+    Returns the new (basis, w, scale, learner, phi_s, active_s, phi_next, active_next); the
+    caller asks :func:`is_full` first.
     """
     capacity = min(2 * w.shape[0], max_features)
     return (
@@ -317,7 +383,9 @@ def make_room(basis, max_features, w, scale, learner, phi_s, phi_next, settings)
         grow_rows(scale, capacity, 1.0),
         learner_grow(learner, capacity, settings),
         grow_rows(phi_s, capacity, 0.0),
+        grow_rows(active_s, capacity + 1, 0),
         grow_rows(phi_next, capacity, 0.0),
+        grow_rows(active_next, capacity + 1, 0),
     )
 
 
@@ -329,7 +397,9 @@ def run_episode(
     scale,
     learner,
     phi_s,
+    active_s,
     phi_next,
+    active_next,
     q,
     lo,
     span,
@@ -342,23 +412,26 @@ def run_episode(
 ):
     """A whole episode inside numba, from the task's ``state`` with first observation ``obs``.
 
-    Fills ``record``; returns (status, n, basis, w, scale, learner, phi_s, phi_next, state):
-    the arrays are new objects when the basis grew. ``max_steps`` < 0: no cap.
+    Fills ``record``; returns (status, n, basis, w, scale, learner, phi_s, active_s, phi_next,
+    active_next, state): the arrays are new objects when the basis grew. ``max_steps`` < 0: no
+    cap.
     """
     s = scale_state(obs, lo, span)
     if is_full(n, w.shape[0], max_features):
-        basis, w, scale, learner, phi_s, phi_next = make_room(
-            basis, max_features, w, scale, learner, phi_s, phi_next, settings
-        )
-    a, n = begin_episode(basis, n, w, learner, phi_s, q, s, settings, rng)
+        basis, w, scale, learner, phi_s, active_s, phi_next, active_next = make_room(
+            basis, max_features, w, scale, learner, phi_s, active_s, phi_next, active_next,
+            settings,
+        )  # fmt: skip
+    a, n = begin_episode(basis, n, w, learner, phi_s, active_s, q, s, settings, rng)
     delta = 0.0
     while True:
         state, reward, terminated = task_step(state, a)
         s_next = scale_state(task_observe(state), lo, span)
         if is_full(n, w.shape[0], max_features):
-            basis, w, scale, learner, phi_s, phi_next = make_room(
-                basis, max_features, w, scale, learner, phi_s, phi_next, settings
-            )
+            basis, w, scale, learner, phi_s, active_s, phi_next, active_next = make_room(
+                basis, max_features, w, scale, learner, phi_s, active_s, phi_next,
+                active_next, settings,
+            )  # fmt: skip
         a, n, delta = transition(
             basis,
             n,
@@ -366,7 +439,9 @@ def run_episode(
             scale,
             learner,
             phi_s,
+            active_s,
             phi_next,
+            active_next,
             q,
             s,
             a,
@@ -382,9 +457,13 @@ def run_episode(
         truncated = max_steps >= 0 and record[0].steps >= max_steps
         if status == STATUS_DIVERGED or terminated or truncated:
             record[0].truncated = truncated and not terminated
-            return status, n, basis, w, scale, learner, phi_s, phi_next, state
+            return (
+                status, n, basis, w, scale, learner, phi_s, active_s, phi_next, active_next,
+                state,
+            )  # fmt: skip
         s = s_next
         phi_s, phi_next = phi_next, phi_s
+        active_s, active_next = active_next, active_s
 
 
 def _unbound(*args):

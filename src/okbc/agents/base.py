@@ -14,7 +14,9 @@ A learner is one module: its numba kernels (:class:`okbc.agents._kernels.Learner
 * ``kernels``: its ``LearnerKernels``;
 * ``settings_fields``: the numba fields its kernels read (after ``COMMON_SETTINGS``), filled
   by ``learner_settings()``;
-* ``array_names`` and ``new_arrays(capacity)``: its own arrays by name (traces, statistics);
+* ``array_names`` and ``new_arrays(capacity)``: its own arrays by name (traces, statistics),
+  and ``scratch_names``, those of them that hold nothing to save (a trace list: rebuilt empty on
+  load, never read from a file);
 * its constructor: its settings, validated there, stored under their own names (they are what
   ``get_params``, ``save`` and ``okbc info`` report).
 
@@ -113,6 +115,7 @@ class LinearAgent:
     kernels: ClassVar[K.LearnerKernels]
     settings_fields: ClassVar[tuple[tuple[str, Any], ...]]
     array_names: ClassVar[tuple[str, ...]]
+    scratch_names: ClassVar[tuple[str, ...]] = ()
 
     def __init__(
         self,
@@ -184,8 +187,14 @@ class LinearAgent:
         self.w = np.zeros(cap)
         self.scale = b.step_scale()
         self.arrays = self.new_arrays(cap)
-        self._phi = (np.zeros((cap, b.n_actions)), np.zeros((cap, b.n_actions)))
+        self._new_features(cap)
         self._q = np.zeros(b.n_actions)
+
+    def _new_features(self, capacity: int) -> None:
+        """Empty feature buffers: (phi_s, active_s, phi_next, active_next)."""
+        m = self.basis.n_actions
+        active = np.zeros(capacity + 1, dtype=np.int64)
+        self._phi = (np.zeros((capacity, m)), active, np.zeros((capacity, m)), active.copy())
 
     def _resolve_path(self, env: gym.Env) -> CompiledTask | None:
         """The task's compiled functions and step cap, or ``None`` for the generic path."""
@@ -375,7 +384,7 @@ class LinearAgent:
         caps = [c for c in (task.max_steps, cap) if c is not None]
         max_steps = min(caps) if caps else -1
         run_episode = K.specialize(b.kernels, self.kernels, (task.step, task.observe)).run_episode
-        status, n, b.state, self.w, self.scale, learner, phi_s, phi_next, state = run_episode(
+        status, n, b.state, self.w, self.scale, learner, *phi, state = run_episode(
             b.state,
             b.n_features,
             b.max_features,
@@ -395,7 +404,7 @@ class LinearAgent:
         )
         b.n_features = n
         self._learner = learner
-        self._phi = (phi_s, phi_next)
+        self._phi = tuple(phi)
         raw.state = state
         return status == K.STATUS_DIVERGED
 
@@ -404,7 +413,7 @@ class LinearAgent:
         s = scale_state(obs, b.lo, b.span)
         self._make_room(settings)
         a, b.n_features = episode.begin_episode(
-            b.state, b.n_features, self.w, self._learner, self._phi[0], self._q, s, settings,
+            b.state, b.n_features, self.w, self._learner, *self._phi[:2], self._q, s, settings,
             self._rng,
         )  # fmt: skip
         delta = 0.0
@@ -413,7 +422,7 @@ class LinearAgent:
             obs, reward, terminated, truncated, _ = self._step(int(a), where)
             s_next = scale_state(self._checked(obs, where, reward), b.lo, b.span)
             self._make_room(settings)
-            phi_s, phi_next = self._phi
+            phi_s, active_s, phi_next, active_next = self._phi
             a, b.n_features, delta = episode.transition(
                 b.state,
                 b.n_features,
@@ -421,7 +430,9 @@ class LinearAgent:
                 self.scale,
                 self._learner,
                 phi_s,
+                active_s,
                 phi_next,
+                active_next,
                 self._q,
                 s,
                 a,
@@ -440,7 +451,7 @@ class LinearAgent:
                 record[0]["truncated"] = truncated and not terminated
                 return False
             s = s_next
-            self._phi = (phi_next, phi_s)
+            self._phi = (phi_next, active_next, phi_s, active_s)
 
     def _make_room(self, settings: np.ndarray) -> None:
         b = self.basis
@@ -467,8 +478,7 @@ class LinearAgent:
         self.basis.set_state(snapshot["basis"], snapshot["n_features"])
         self.w, self.scale, self._rng = snapshot["w"], snapshot["scale"], snapshot["rng"]
         self.arrays = snapshot["learner"]
-        cap, m = self.w.shape[0], self.basis.n_actions
-        self._phi = (np.zeros((cap, m)), np.zeros((cap, m)))
+        self._new_features(self.w.shape[0])
 
     # -- using what was learned ----------------------------------------------------------------
 
@@ -478,10 +488,9 @@ class LinearAgent:
         obs = np.asarray(obs, dtype=np.float64)
         if obs.shape != (b.n_dims,):
             raise ValueError(f"obs must have shape ({b.n_dims},), got {obs.shape}")
-        phi = np.zeros((self.w.shape[0], b.n_actions))
-        b.kernels.features(b.state, b.n_features, scale_state(obs, b.lo, b.span), phi)
+        phi, active = b.feature_matrix(scale_state(obs, b.lo, b.span))
         q = np.zeros(b.n_actions)
-        K.q_values(phi, b.n_features, self.w, q)
+        K.q_values(phi, active, self.w, q)
         return q
 
     def predict(self, obs: ArrayLike, deterministic: bool = True) -> tuple[int, None]:
@@ -532,7 +541,7 @@ class LinearAgent:
             scale = w
         return {
             **{f"basis.{k}": v for k, v in learned.items()},
-            **{f"learner.{k}": v for k, v in learner.items()},
+            **{f"learner.{k}": v for k, v in learner.items() if k not in self.scratch_names},
             "w": w,
             "scale": scale,
             "rng": self._rng,
@@ -621,7 +630,11 @@ class LinearAgent:
             raise AgentFileError(f"{path}: array 'scale' must be positive")
         agent._allocate()
         agent.w, agent.scale, agent._rng = arrays["w"], arrays["scale"], arrays["rng"]
-        agent.arrays = {k: arrays[f"learner.{k}"] for k in agent.array_names}
+        scratch = agent.new_arrays(agent.w.shape[0])
+        agent.arrays = {
+            k: scratch[k] if k in agent.scratch_names else arrays[f"learner.{k}"]
+            for k in agent.array_names
+        }
         agent.episodes_done = meta["episodes_done"]
         agent.env = env
         agent._env_seeded = env is not None and meta["episodes_done"] > 0

@@ -48,52 +48,61 @@ def begin(arrays, settings):
 
 
 @njit(cache=True)
-def greedy(phi, n, w):
+def greedy(phi, active, w):
     """(argmax_a Q(s, a), its value); the first of equals."""
-    best_action, best = 0, q_value(phi, n, w, 0)
+    best_action, best = 0, q_value(phi, active, w, 0)
     for a in range(1, phi.shape[1]):
-        value = q_value(phi, n, w, a)
+        value = q_value(phi, active, w, a)
         if value > best:
             best_action, best = a, value
     return best_action, best
 
 
 @njit(cache=True)
-def update(arrays, w, scale, phi_s, a, phi_next, a_next, n, reward, terminated, settings):
+def update(arrays, w, scale, phi_s, active_s, a, phi_next, active_next, a_next, n, reward,
+           terminated, settings):  # fmt: skip
     inverse, b, transitions = arrays
     p = settings[0]
-    q = q_value(phi_s, n, w, a)
-    h, q_next = (0, 0.0) if terminated else greedy(phi_next, n, w)
+    q = q_value(phi_s, active_s, w, a)
+    h, q_next = (0, 0.0) if terminated else greedy(phi_next, active_next, w)
     delta = reward + p.gamma * q_next - q
     # A += u v^T, u = phi(s, a), v = u - gamma phi(s', h(s')): A^-1 by Sherman-Morrison
-    active = np.empty(n, dtype=np.int64)  # the features where u is not zero
+    u_rows = np.empty(active_s[0], dtype=np.int64)  # the features where u is not zero
     k = 0
-    for j in range(n):
+    for m in range(1, active_s[0] + 1):
+        j = active_s[m]
         if phi_s[j, a] != 0.0:
-            active[k] = j
+            u_rows[k] = j
             k += 1
     inverse_u = np.zeros(n)  # A^-1 u
     for i in range(n):
         total = 0.0
         for m in range(k):
-            total += inverse[i, active[m]] * phi_s[active[m], a]
+            total += inverse[i, u_rows[m]] * phi_s[u_rows[m], a]
         inverse_u[i] = total
-    v_inverse = np.zeros(n)  # v^T A^-1
-    for i in range(n):
+    v_inverse = np.zeros(n)  # v^T A^-1, over the rows where v may be non-zero, ascending
+    count_s, count_next = active_s[0], 0 if terminated else active_next[0]
+    m_s = m_next = 1
+    while m_s <= count_s or m_next <= count_next:
+        row_s = active_s[m_s] if m_s <= count_s else n
+        row_next = active_next[m_next] if m_next <= count_next else n
+        i = min(row_s, row_next)
+        m_s += row_s == i
+        m_next += row_next == i
         v = phi_s[i, a] if terminated else phi_s[i, a] - p.gamma * phi_next[i, h]
         if v != 0.0:
             for j in range(n):
                 v_inverse[j] += v * inverse[i, j]
     denominator = 1.0
     for m in range(k):
-        denominator += v_inverse[active[m]] * phi_s[active[m], a]
+        denominator += v_inverse[u_rows[m]] * phi_s[u_rows[m], a]
     for i in range(n):
         c = inverse_u[i] / denominator
         if c != 0.0:
             for j in range(n):
                 inverse[i, j] -= c * v_inverse[j]
     for m in range(k):
-        b[active[m]] += phi_s[active[m], a] * reward
+        b[u_rows[m]] += phi_s[u_rows[m], a] * reward
     transitions[0] += 1
     if transitions[0] % p.solve_every == 0:
         solve(inverse, b, n, w)
@@ -114,9 +123,11 @@ def solve(inverse, b, n, w):
 def grow(arrays, capacity, settings):
     inverse, b, transitions = arrays
     grown = np.zeros((capacity, capacity))
+    for i in range(inverse.shape[0]):
+        for j in range(inverse.shape[1]):
+            grown[i, j] = inverse[i, j]
     for i in range(inverse.shape[0], capacity):  # a new feature's block of A + delta I is delta
         grown[i, i] = 1.0 / settings[0].regularization
-    grown[: inverse.shape[0], : inverse.shape[1]] = inverse
     return grown, grow_rows(b, capacity, 0.0), transitions
 
 

@@ -11,6 +11,11 @@ Per transition (Eqs. 6-7 of the paper), with per-feature step multipliers ``scal
     e     = gamma lambda e + phi(s, a)              (accumulating; "replacing": the larger of
                                                      the two in magnitude, per feature)
     w    += alpha delta scale * e                 (alpha / phi^T phi with normalize_alpha)
+
+Only the features on the trace list (those whose trace is not 0) are updated, in any order:
+each feature's e and w are its own, so the result is the full update's, bit for bit, at the
+cost of the features the episode has touched (traces reach exactly 0 some 7,000 steps after a
+feature's last visit with gamma lambda = 0.9).
 """
 
 from __future__ import annotations
@@ -19,7 +24,15 @@ import gymnasium as gym
 import numpy as np
 
 from okbc._jit import njit
-from okbc.agents._kernels import LearnerKernels, constant_exploration, q_value, step_size
+from okbc.agents._kernels import (
+    LearnerKernels,
+    constant_exploration,
+    q_value,
+    step_size,
+    trace_rows,
+    traces_are_dense,
+    untrace,
+)
 from okbc.agents.base import LinearAgent, resolve_alpha, resolve_normalize_alpha
 from okbc.bases import Basis
 from okbc.bases.base import grow_rows
@@ -30,31 +43,48 @@ TRACES = ("accumulating", "replacing")
 
 @njit(cache=True)
 def begin(arrays, settings):
-    arrays[0][:] = 0.0  # the traces
+    e, traced = arrays
+    e[:] = 0.0
+    traced[0] = 0
 
 
 @njit(cache=True)
-def update(arrays, w, scale, phi_s, a, phi_next, a_next, n, reward, terminated, settings):
-    (e,) = arrays
+def update(arrays, w, scale, phi_s, active_s, a, phi_next, active_next, a_next, n, reward,
+           terminated, settings):  # fmt: skip
+    e, traced = arrays
     p = settings[0]
-    target = reward if terminated else reward + p.gamma * q_value(phi_next, n, w, a_next)
-    delta = target - q_value(phi_s, n, w, a)
+    target = reward if terminated else reward + p.gamma * q_value(phi_next, active_next, w, a_next)
+    delta = target - q_value(phi_s, active_s, w, a)
     decay = p.gamma * p.lam
-    step = step_size(settings, phi_s, n, a) * delta
-    for f in range(n):
-        trace = decay * e[f]
-        feature = phi_s[f, a]
-        if p.replacing:
-            e[f] = feature if abs(feature) >= abs(trace) else trace
-        else:
-            e[f] = trace + feature
-        w[f] += step * scale[f] * e[f]
+    step = step_size(settings, phi_s, active_s, a) * delta
+    if traces_are_dense(traced, n):
+        for f in range(n):
+            learn_feature(e, w, scale, phi_s[f, a], f, decay, step, p.replacing)
+        return delta
+    trace_rows(e, traced, phi_s, active_s, a)
+    k = 1
+    while k <= traced[0]:
+        f = traced[k]
+        learn_feature(e, w, scale, phi_s[f, a], f, decay, step, p.replacing)
+        k = untrace(e, traced, k)
     return delta
+
+
+@njit(cache=True, inline="always")
+def learn_feature(e, w, scale, feature, f, decay, step, replacing):
+    """Feature f's trace and weight (Eq. 7)."""
+    trace = decay * e[f]
+    if replacing:
+        e[f] = feature if abs(feature) >= abs(trace) else trace
+    else:
+        e[f] = trace + feature
+    w[f] += step * scale[f] * e[f]
 
 
 @njit(cache=True)
 def grow(arrays, capacity, settings):
-    return (grow_rows(arrays[0], capacity, 0.0),)
+    e, traced = arrays
+    return grow_rows(e, capacity, 0.0), grow_rows(traced, capacity + 1, 0)
 
 
 class SarsaLambda(LinearAgent):
@@ -89,7 +119,8 @@ class SarsaLambda(LinearAgent):
         ("replacing", np.bool_),
         ("normalize_alpha", np.bool_),
     )
-    array_names = ("e",)
+    array_names = ("e", "traced")
+    scratch_names = ("traced",)
 
     def __init__(
         self,
@@ -121,4 +152,4 @@ class SarsaLambda(LinearAgent):
         }
 
     def new_arrays(self, capacity: int) -> dict[str, np.ndarray]:
-        return {"e": np.zeros(capacity)}
+        return {"e": np.zeros(capacity), "traced": np.zeros(capacity + 1, dtype=np.int64)}

@@ -24,48 +24,73 @@ import gymnasium as gym
 import numpy as np
 
 from okbc._jit import njit
-from okbc.agents._kernels import LearnerKernels, constant_exploration, q_value, step_size
+from okbc.agents._kernels import (
+    LearnerKernels,
+    constant_exploration,
+    q_value,
+    step_size,
+    trace_rows,
+    traces_are_dense,
+    untrace,
+)
 from okbc.agents.base import LinearAgent, resolve_alpha, resolve_normalize_alpha
 from okbc.bases import Basis
-from okbc.bases.base import grow_rows
+from okbc.bases.base import every_row, grow_rows
 from okbc.validation import check_in_range
 
 
 @njit(cache=True)
 def begin(arrays, settings):
-    e, q_old = arrays
+    e, q_old, traced = arrays
     e[:] = 0.0
     q_old[0] = 0.0
+    traced[0] = 0
 
 
 @njit(cache=True)
-def update(arrays, w, scale, phi_s, a, phi_next, a_next, n, reward, terminated, settings):
-    e, q_old = arrays
+def update(arrays, w, scale, phi_s, active_s, a, phi_next, active_next, a_next, n, reward,
+           terminated, settings):  # fmt: skip
+    e, q_old, traced = arrays
     p = settings[0]
-    q = q_value(phi_s, n, w, a)
-    q_next = 0.0 if terminated else q_value(phi_next, n, w, a_next)
+    q = q_value(phi_s, active_s, w, a)
+    q_next = 0.0 if terminated else q_value(phi_next, active_next, w, a_next)
     target = reward if terminated else reward + p.gamma * q_next
     delta = target - q
     decay = p.gamma * p.lam
-    alpha = step_size(settings, phi_s, n, a)
+    alpha = step_size(settings, phi_s, active_s, a)
     dot = 0.0  # sum_j alpha_j e_j phi_j, with the traces before this step
-    for f in range(n):
+    dense = every_row(active_s)
+    for k in range(active_s[0]):
+        f = k if dense else active_s[k + 1]
         dot += scale[f] * e[f] * phi_s[f, a]
     dutch = decay * alpha * dot
     step = alpha * delta
     correction = alpha * (q - q_old[0])
-    for f in range(n):
-        feature = phi_s[f, a]
-        e[f] = decay * e[f] + feature - dutch * feature
-        w[f] += step * scale[f] * e[f] + correction * scale[f] * (e[f] - feature)
     q_old[0] = q_next
+    if traces_are_dense(traced, n):
+        for f in range(n):
+            learn_feature(e, w, scale, phi_s[f, a], f, decay, dutch, step, correction)
+        return delta
+    trace_rows(e, traced, phi_s, active_s, a)
+    k = 1
+    while k <= traced[0]:
+        f = traced[k]
+        learn_feature(e, w, scale, phi_s[f, a], f, decay, dutch, step, correction)
+        k = untrace(e, traced, k)
     return delta
+
+
+@njit(cache=True, inline="always")
+def learn_feature(e, w, scale, feature, f, decay, dutch, step, correction):
+    """Feature f's dutch trace and weight."""
+    e[f] = decay * e[f] + feature - dutch * feature
+    w[f] += step * scale[f] * e[f] + correction * scale[f] * (e[f] - feature)
 
 
 @njit(cache=True)
 def grow(arrays, capacity, settings):
-    e, q_old = arrays
-    return grow_rows(e, capacity, 0.0), q_old
+    e, q_old, traced = arrays
+    return grow_rows(e, capacity, 0.0), q_old, grow_rows(traced, capacity + 1, 0)
 
 
 class TrueOnlineSarsaLambda(LinearAgent):
@@ -97,7 +122,8 @@ class TrueOnlineSarsaLambda(LinearAgent):
         ("epsilon", np.float64),
         ("normalize_alpha", np.bool_),
     )
-    array_names = ("e", "q_old")
+    array_names = ("e", "q_old", "traced")
+    scratch_names = ("traced",)
 
     def __init__(
         self,
@@ -126,4 +152,8 @@ class TrueOnlineSarsaLambda(LinearAgent):
         }
 
     def new_arrays(self, capacity: int) -> dict[str, np.ndarray]:
-        return {"e": np.zeros(capacity), "q_old": np.zeros(1)}
+        return {
+            "e": np.zeros(capacity),
+            "q_old": np.zeros(1),
+            "traced": np.zeros(capacity + 1, dtype=np.int64),
+        }

@@ -2,9 +2,14 @@
 
 A basis turns a (scaled) state into a feature matrix ``phi`` of shape ``(capacity, n_actions)``
 whose column ``a`` holds phi(s, a); the agent's linear Q-function is
-``Q(s, a) = w[:n] @ phi[:n, a]`` with ``n`` the number of features in use. Its whole state is
-a tuple of numpy arrays (``basis.state``; each basis names its fields), which the four numba
-kernels of its :class:`BasisKernels` read and write.
+``Q(s, a) = w[:n] @ phi[:n, a]`` with ``n`` the number of features in use. With ``phi`` it
+writes the list of its active rows, ``active`` (int64, ``capacity + 1``): ``active[0]`` is the
+count k and ``active[1:k + 1]`` the rows, ascending, outside which every entry of ``phi`` is
+zero (a listed row may be zero too). The learners read, sum and update only those rows, in
+ascending order: the same terms in the same order as a sum over all ``n`` rows, so a sparse
+basis (tile coding: ``n_tilings`` rows per action) costs what it uses and gives the same bits.
+Its whole state is a tuple of numpy arrays (``basis.state``; each basis names its fields),
+which the four numba kernels of its :class:`BasisKernels` read and write.
 
 A fixed basis's ``adapt`` returns ``(n, 0, 0)``. A growing one never writes past ``capacity``:
 before every visit the agent calls ``make_room`` (:mod:`okbc.agents._kernels`), which doubles
@@ -53,15 +58,19 @@ def check_feature_count(basis: str, count: int, hint: str) -> None:
 
 
 class BasisKernels(NamedTuple):
-    """A basis's numba kernels; ``state`` is the basis's tuple of arrays, ``s`` a scaled state.
+    """A basis's numba kernels; ``state`` is the basis's tuple of arrays, ``s`` a scaled state,
+    ``phi`` and ``active`` a feature matrix and its list of active rows (module docstring).
 
-    ``features(state, n, s, phi)``
-        Fill ``phi[:n]`` with phi(s, .).
-    ``refresh(state, j, s, phi)``
-        Recompute row ``j`` of ``phi`` at ``s`` (after feature ``j`` changed).
-    ``adapt(state, n, s, a, phi_s, td_error) -> (n_new, first, last)``
-        Learn from the visited pair (s, a), given ``phi_s`` = its features and the latest TD
-        error; returns the new feature count and the features that changed or were created,
+    ``features(state, n, s, phi, active)``
+        Fill ``phi[:n]`` with phi(s, .) and ``active`` with its rows that may be non-zero;
+        ``phi`` and ``active`` hold the basis's previous output, so a sparse basis clears only
+        the rows it listed then.
+    ``refresh(state, j, s, phi, active)``
+        Recompute row ``j`` of ``phi`` at ``s`` (after feature ``j`` changed) and list it
+        (:func:`list_row`) if it is not listed.
+    ``adapt(state, n, s, a, phi_s, active_s, td_error) -> (n_new, first, last)``
+        Learn from the visited pair (s, a), given its features and the latest TD error;
+        returns the new feature count and the features that changed or were created,
         ``first..last-1`` (an empty range: none). A basis that creates several features at
         once (one per action) keeps its capacity and ``max_features`` multiples of that number,
         so that doubling always leaves room for them.
@@ -155,6 +164,15 @@ class Basis:
                 f"{self!r} has {self.max_features} features, more than this learner's "
                 f"max_features={max_features}: choose a smaller basis or raise max_features"
             )
+
+    def feature_matrix(self, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(phi, active)`` at the scaled state ``s``, as the kernels compute them: phi(s, .)
+        of shape ``(capacity, n_actions)`` and its active rows (module docstring)."""
+        phi = np.zeros((self.capacity, self.n_actions))
+        active = np.zeros(self.capacity + 1, dtype=np.int64)
+        s = np.asarray(s, dtype=np.float64)
+        self.kernels.features(self.state, self.n_features, s, phi, active)
+        return phi, active
 
     def step_scale(self) -> np.ndarray:
         """Per-feature multipliers of the agent's step size, one per feature of the capacity."""
@@ -265,12 +283,21 @@ def scale_state(obs, lo, span):
     return (obs - lo) / span
 
 
+# The copies below are loops: numba's slice assignment compiles its shape-mismatch error
+# message (string formatting), about 2.5 s of every cold start.
 @njit(cache=True)
 def grow_rows(array, capacity, fill):
-    """``array`` with its first axis enlarged to ``capacity``, new rows set to ``fill``."""
-    shape = (capacity, *array.shape[1:])
-    grown = np.full(shape, fill, dtype=array.dtype)
-    grown[: array.shape[0]] = array
+    """A 1-d or 2-d ``array`` with its first axis enlarged to ``capacity``, new entries set to
+    ``fill``."""
+    if array.ndim == 1:
+        grown = np.full(capacity, fill, dtype=array.dtype)
+        for i in range(array.shape[0]):
+            grown[i] = array[i]
+        return grown
+    grown = np.full((capacity, array.shape[1]), fill, dtype=array.dtype)
+    for i in range(array.shape[0]):
+        for j in range(array.shape[1]):
+            grown[i, j] = array[i, j]
     return grown
 
 
@@ -279,12 +306,60 @@ def grow_columns(array, capacity, fill):
     """A 2-d ``array`` with its second axis enlarged to ``capacity``, new columns set to
     ``fill``."""
     grown = np.full((array.shape[0], capacity), fill, dtype=array.dtype)
-    grown[:, : array.shape[1]] = array
+    for i in range(array.shape[0]):
+        for j in range(array.shape[1]):
+            grown[i, j] = array[i, j]
     return grown
 
 
+def row_list(rows, capacity: int) -> np.ndarray:
+    """An ``active`` list (or a learner's trace list) of ``rows``, sorted, with room for
+    ``capacity`` rows: for calling the kernels from Python."""
+    rows = np.unique(np.asarray(rows, dtype=np.int64))
+    listed = np.zeros(capacity + 1, dtype=np.int64)
+    listed[0] = rows.size
+    listed[1 : rows.size + 1] = rows
+    return listed
+
+
 @njit(cache=True)
-def fixed_adapt(state, n, s, a, phi_s, td_error):
+def every_row(active):
+    """Whether the list is rows 0..k-1 (ascending distinct rows whose last is k - 1): then a
+    loop runs over ``range(k)`` directly, without the list's indirection, in the same order."""
+    k = active[0]
+    return k > 0 and active[k] == k - 1
+
+
+@njit(cache=True)
+def list_all(active, n):
+    """List rows 0..n-1: a basis whose every feature may be non-zero."""
+    active[0] = n
+    for f in range(n):
+        active[f + 1] = f
+
+
+@njit(cache=True)
+def list_row(active, j):
+    """Put row ``j`` on the ascending list ``active`` unless it is there (found by bisection;
+    a row created last is appended)."""
+    count = active[0]
+    low, high = 1, count + 1  # the first entry >= j is in [low, high)
+    while low < high:
+        middle = (low + high) // 2
+        if active[middle] < j:
+            low = middle + 1
+        else:
+            high = middle
+    if low <= count and active[low] == j:
+        return
+    for m in range(count, low - 1, -1):
+        active[m + 1] = active[m]
+    active[low] = j
+    active[0] = count + 1
+
+
+@njit(cache=True)
+def fixed_adapt(state, n, s, a, phi_s, active_s, td_error):
     """``adapt`` of a fixed basis: it learns nothing from visits."""
     return n, 0, 0
 

@@ -33,6 +33,7 @@ from okbc.bases.base import (
     check_feature_count,
     fixed_adapt,
     fixed_grow,
+    list_all,
 )
 from okbc.validation import check_choice, check_int
 
@@ -49,10 +50,12 @@ def cosine(coefficients, i, s):
 
 
 @njit(cache=True)
-def features(state, n, s, phi):
+def features(state, n, s, phi, active):
+    """Every feature is active; only action a's block of phi(s, a) is ever written, the rest
+    stays 0."""
     coefficients = state[0]
     block = coefficients.shape[0]
-    phi[:n] = 0.0
+    list_all(active, n)
     for i in range(block):
         value = cosine(coefficients, i, s)
         for a in range(phi.shape[1]):
@@ -60,7 +63,7 @@ def features(state, n, s, phi):
 
 
 @njit(cache=True)
-def refresh(state, j, s, phi):
+def refresh(state, j, s, phi, active):
     coefficients = state[0]
     a, i = divmod(j, coefficients.shape[0])
     phi[j] = 0.0

@@ -38,8 +38,11 @@ from okbc.bases.base import (
     Basis,
     BasisKernels,
     check_widths,
+    every_row,
     grow_columns,
     grow_rows,
+    list_all,
+    list_row,
     widths_param,
     widths_per_dimension,
 )
@@ -70,7 +73,8 @@ class ClusterState(NamedTuple):
     # p_{j,m} = n_{j,m} / nu_j, the same division done once where the counts change rather
     # than at every read; rebuilt from the counts, never saved
     probabilities: np.ndarray  # (capacity, n_actions)
-    distances: np.ndarray  # scratch: (s - mu_j)^T Sigma_j^-1 (s - mu_j) per cluster, (capacity,)
+    # scratch, per cluster: (s - mu_j)^T Sigma_j^-1 (s - mu_j), then K_s, (capacity,)
+    distances: np.ndarray
 
 
 CONSTANTS, INITIAL_VARIANCE, MU, VARIANCE, COUNTS, TOTALS, PROBABILITIES, DISTANCES = range(
@@ -101,8 +105,10 @@ def kernel_of_distance(q):
 
 
 @njit(cache=True)
-def features(state, n, s, phi):
-    """phi_j(s, a) = K((s, a), m_j) = K_s * p_{j,a} for clusters 0..n-1 (Eqs. 9-11).
+def features(state, n, s, phi, active):
+    """phi_j(s, a) = K((s, a), m_j) = K_s * p_{j,a} for clusters 0..n-1 (Eqs. 9-11); the
+    clusters whose K_s is not 0 are the active rows, or every cluster when most are (the
+    learners' loops then need no indirection).
 
     The distances first, one dimension at a time along the clusters (a loop that vectorises),
     then the kernels: the same sums in the same order as :func:`refresh`'s.
@@ -120,10 +126,18 @@ def features(state, n, s, phi):
         k_s = kernel_of_distance(q[j])
         for a in range(phi.shape[1]):
             phi[j, a] = k_s * probabilities[j, a]
+        q[j] = k_s
+    count = 0
+    for j in range(n):  # without a branch: the loop above keeps its pace
+        active[count + 1] = j
+        count += q[j] != 0.0
+    active[0] = count
+    if 2 * count > n:
+        list_all(active, n)
 
 
 @njit(cache=True)
-def refresh(state, j, s, phi):
+def refresh(state, j, s, phi, active):
     """Row j of :func:`features`, after cluster j changed."""
     mu, variance, probabilities = state[MU], state[VARIANCE], state[PROBABILITIES]
     q = 0.0
@@ -133,6 +147,8 @@ def refresh(state, j, s, phi):
     k_s = kernel_of_distance(q)
     for a in range(phi.shape[1]):
         phi[j, a] = k_s * probabilities[j, a]
+    if k_s != 0.0:
+        list_row(active, j)
 
 
 @njit(cache=True)
@@ -140,8 +156,9 @@ def create_cluster(state, k, s, a):
     """A new prototype at the visited pair: mu_k = s, Sigma_k = Sigma_0, p_{k,a} = p_0."""
     c = state[CONSTANTS][0]
     mu, counts, totals = state[MU], state[COUNTS], state[TOTALS]
-    mu[:, k] = s
-    state[VARIANCE][:, k] = state[INITIAL_VARIANCE]
+    for d in range(s.shape[0]):
+        mu[d, k] = s[d]
+        state[VARIANCE][d, k] = state[INITIAL_VARIANCE][d]
     counts[k] = c.other_count
     counts[k, a] = c.created_count
     totals[k] = counts[k].sum()
@@ -175,14 +192,18 @@ def adapt_winner(state, j, s, a, kernel_value):
 
 
 @njit(cache=True)
-def adapt(state, n, s, a, phi_s, td_error):
+def adapt(state, n, s, a, phi_s, active_s, td_error):
     """One step of the online clustering for x = (s, a); phi_s[j, a] is K(x, m_j). The paper's
     clustering ignores the TD error."""
     c = state[CONSTANTS][0]
     winner, best = -1, -1.0
-    for j in range(n):  # Eq. 12
+    dense = every_row(active_s)
+    for k in range(active_s[0]):  # Eq. 12; the clusters not listed have K = 0
+        j = k if dense else active_s[k + 1]
         if phi_s[j, a] > best:
             winner, best = j, phi_s[j, a]
+    if n > 0 and best <= 0.0:  # every K is 0: the first cluster, as an argmax over all
+        winner, best = 0, 0.0
     if (n == 0 or best < c.k_min) and n < c.max_clusters:
         create_cluster(state, n, s, a)
         return n + 1, n, n + 1

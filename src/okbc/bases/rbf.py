@@ -25,6 +25,7 @@ from okbc.bases.base import (
     check_feature_count,
     fixed_adapt,
     fixed_grow,
+    list_all,
 )
 from okbc.validation import check_bool, check_in_range, check_int
 
@@ -52,12 +53,14 @@ def normalizer(state, s):
 
 
 @njit(cache=True)
-def features(state, n, s, phi):
+def features(state, n, s, phi, active):
+    """Every feature is active; only action a's block of phi(s, a) is ever written, the rest
+    stays 0."""
     centres, constants = state
     c = constants[0]
     block = centres.shape[0]
     total = normalizer(state, s)
-    phi[:n] = 0.0
+    list_all(active, n)
     for i in range(block):
         value = gaussian(centres, i, s, c.inverse_two_variance) / total
         for a in range(phi.shape[1]):
@@ -65,7 +68,7 @@ def features(state, n, s, phi):
 
 
 @njit(cache=True)
-def refresh(state, j, s, phi):
+def refresh(state, j, s, phi, active):
     centres, constants = state
     a, i = divmod(j, centres.shape[0])
     phi[j] = 0.0

@@ -41,6 +41,7 @@ from okbc.bases.base import (
     BasisKernels,
     check_widths,
     grow_rows,
+    list_row,
     widths_param,
     widths_per_dimension,
 )
@@ -90,29 +91,39 @@ def normalizer(state, s):
 
 
 @njit(cache=True)
-def features(state, n, s, phi):
+def features(state, n, s, phi, active):
+    """Centre j's kernel in row j * n_actions + a for action a; the rows of the centres whose
+    kernel is not 0 are active."""
     n_actions = phi.shape[1]
     phi[:n] = 0.0
     total = 0.0
+    count = 0
     for j in range(n // n_actions):
         value = kernel(state, s, j)
         total += value
         for a in range(n_actions):
             phi[j * n_actions + a, a] = value
+        if value != 0.0:
+            for a in range(n_actions):
+                count += 1
+                active[count] = j * n_actions + a
+    active[0] = count
     if state[CONSTANTS][0].normalized and total > 0.0:
         for f in range(n):
             phi[f, f % n_actions] /= total
 
 
 @njit(cache=True)
-def refresh(state, f, s, phi):
+def refresh(state, f, s, phi, active):
     j, a = divmod(f, phi.shape[1])
     phi[f] = 0.0
     phi[f, a] = kernel(state, s, j) / normalizer(state, s)
+    if phi[f, a] != 0.0:
+        list_row(active, f)
 
 
 @njit(cache=True)
-def adapt(state, n, s, a, phi_s, td_error):
+def adapt(state, n, s, a, phi_s, active_s, td_error):
     """Create a centre at s in the coarsest level where none of the level's kernels reaches
     k_min (one centre per visit, so that doubling always leaves room for it); with eta > 0,
     move every other level's winner towards s. Returns the range of features that changed:

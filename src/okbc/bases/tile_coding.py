@@ -33,6 +33,7 @@ from okbc.bases.base import (
     check_feature_count,
     fixed_adapt,
     fixed_grow,
+    list_row,
 )
 from okbc.validation import check_int
 
@@ -88,20 +89,26 @@ def active_tile(state, s, tiling, a):
 
 
 @njit(cache=True)
-def features(state, n, s, phi):
-    phi[:n] = 0.0
+def features(state, n, s, phi, active):
+    """n_tilings tiles per action: the previous state's rows are cleared, these listed."""
+    for k in range(1, active[0] + 1):
+        phi[active[k]] = 0.0
+    active[0] = 0
     for a in range(phi.shape[1]):
         for tiling in range(state[0][0].n_tilings):
-            phi[active_tile(state, s, tiling, a), a] += 1.0  # hashing may collide
+            f = active_tile(state, s, tiling, a)
+            phi[f, a] += 1.0  # hashing may collide
+            list_row(active, f)  # exact indices come in ascending order: appended
 
 
 @njit(cache=True)
-def refresh(state, j, s, phi):
+def refresh(state, j, s, phi, active):
     phi[j] = 0.0
     for a in range(phi.shape[1]):
         for tiling in range(state[0][0].n_tilings):
             if active_tile(state, s, tiling, a) == j:
                 phi[j, a] += 1.0
+                list_row(active, j)
 
 
 class TileCoding(FixedBasis):

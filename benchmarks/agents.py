@@ -14,7 +14,13 @@
    ns per step per cluster and the ratio, at about 375 clusters (sigma0 = 0.05) and 9,000
    (sigma0 = 0.01), over okbc runs whose cluster count is within 20% of the C's.
 5. Start-up: for every okbc task x basis x learner, a new process's first episode (agent
-   built, one episode learned), with numba's disk cache empty and then warm.
+   built, one episode learned), with numba's disk cache empty and then warm: the compile time
+   of each specialisation.
+6. Sparse features: tile coding's cost per step (8 active tiles per action out of 4,096 x 3
+   or 2,376 x 3) with SARSA(lambda) and true online SARSA(lambda), where the learners touch
+   only the active rows and the trace list.
+7. The vectorised functions of ``okbc._vecmath`` against libm's, per call, in numba passes
+   over the arguments the kernels see: exp(-q) and cos(pi t).
 
     python benchmarks/agents.py [--episodes N]
 """
@@ -23,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import itertools
+import math
 import os
 import shutil
 import subprocess
@@ -33,11 +40,13 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+from numba import njit
 
 import okbc  # noqa: F401
 import plain_sarsa
+from okbc import _vecmath as vecmath
 from okbc.agents import LEARNERS, SarsaLambda
-from okbc.bases import BASES, Fourier, KernelClustering
+from okbc.bases import BASES, Fourier, KernelClustering, TileCoding
 from okbc.bases.base import resolve_bounds
 from okbc.envs import CartPole
 
@@ -276,6 +285,62 @@ def start_up() -> None:
           "warm: everything loaded from the disk cache)")  # fmt: skip
 
 
+def sparse_steps(episodes: int = 20) -> None:
+    print("\nTile coding, 8 tilings, compiled path on okbc/MountainCar-v0 (target: <= 2 us/step)")
+    print(f"{'features':<22}{'learner':<26}{'active rows':>12}{'steps':>8}{'us/step':>9}")
+    for memory_size in (4096, None):
+        for learner in ("sarsa_lambda", "true_online_sarsa_lambda"):
+            made = TileCoding(memory_size=memory_size)
+            timed_agent = LEARNERS[learner](gym.make("okbc/MountainCar-v0"), made, seed=SEED)
+            timed_agent.learn(episodes=1)  # compiled outside the timing
+            records, seconds = timed(lambda a=timed_agent: a.learn(episodes=episodes))
+            size = f"{made.n_features:,}" + (" hashed" if memory_size else " exact")
+            us = 1e6 * seconds / records["steps"].sum()
+            active = made.n_tilings * made.n_actions
+            print(f"{size:<22}{learner:<26}{active:>12}{records['steps'].sum():>8}{us:>9.2f}")
+
+
+@njit
+def _libm_exp(x, out):
+    for i in range(x.shape[0]):
+        out[i] = math.exp(x[i])
+
+
+@njit
+def _okbc_exp(x, out):
+    for i in range(x.shape[0]):
+        out[i] = vecmath.exp(x[i])
+
+
+@njit
+def _libm_cospi(x, out):
+    for i in range(x.shape[0]):
+        out[i] = math.cos(math.pi * x[i])
+
+
+@njit
+def _okbc_cospi(x, out):
+    for i in range(x.shape[0]):
+        out[i] = vecmath.cospi(x[i])
+
+
+def math_functions(repeats: int = 200) -> None:
+    print("\nPer call, a numba pass over 100,000 arguments (libm | okbc._vecmath | ratio)")
+    rng = np.random.default_rng(SEED)
+    cases = (
+        ("exp(x), x in [-30, 0]", -30 * rng.random(100_000), _libm_exp, _okbc_exp),
+        ("cos(pi t), t in [0, 12]", 12 * rng.random(100_000), _libm_cospi, _okbc_cospi),
+    )
+    for name, x, libm, ours in cases:
+        out = np.empty_like(x)
+        costs = []
+        for kernel in (libm, ours):
+            kernel(x, out)  # compiled outside the timing
+            _, seconds = timed(lambda k=kernel, x=x, out=out: [k(x, out) for _ in range(repeats)])
+            costs.append(1e9 * seconds / repeats / x.size)
+        print(f"  {name:<26}{costs[0]:>7.2f} ns |{costs[1]:>6.2f} ns |{costs[0] / costs[1]:>5.1f}x")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=5)
@@ -284,6 +349,8 @@ def main() -> None:
     learner_rates(args.episodes)
     cost_per_step()
     against_c()
+    sparse_steps()
+    math_functions()
     start_up()
 
 

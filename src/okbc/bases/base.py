@@ -43,9 +43,6 @@ MAX_DIMS = 1024
 # An observation space wider than this in a dimension (Gymnasium marks unbounded dimensions with
 # float32's largest value, 3.4e38) is no range to scale states by.
 HUGE_SPAN = 1e6
-# exp(-x) is exactly 0.0 in double precision for every x above this (the smallest subnormal is
-# exp(-745.13...)): a Gaussian kernel may skip exp there and change no bit.
-EXP_IS_ZERO = 746.0
 
 
 def check_feature_count(basis: str, count: int, hint: str) -> None:

@@ -7,6 +7,9 @@ c in {0, ..., n}^d, (n + 1)^d in all (O(3): 16 in 2-D, 256 in 4-D):
 
 with one weight vector per action, Q(s, a) = w_a . phi(s). Feature ``a * B + i`` is feature i of
 action a's block (B = (n + 1)^d), so phi(s, a) is phi(s) in block a and zero elsewhere.
+The cosine is :func:`okbc._vecmath.cospi`, cos(pi x) with an exact reduction (within 2 ulp;
+the C library's ``cos(pi * x)`` rounds pi x first and is off by up to 4e4 ulp), in a pass over
+the block that vectorises.
 
 Two step-size forms, ``step_scaling``:
 
@@ -21,11 +24,11 @@ Two step-size forms, ``step_scaling``:
 from __future__ import annotations
 
 import itertools
-import math
 from typing import Any
 
 import numpy as np
 
+from okbc import _vecmath as vecmath
 from okbc._jit import njit
 from okbc.bases.base import (
     BasisKernels,
@@ -41,33 +44,40 @@ STEP_SCALINGS = ("norm", "none")
 
 
 @njit(cache=True)
-def cosine(coefficients, i, s):
-    """cos(pi c_i . s), indexing the matrix rather than taking a row view (no refcounting)."""
+def cosine(by_dimension, i, s):
+    """cos(pi c_i . s), the dot product summed over the dimensions in order."""
     dot = 0.0
     for d in range(s.shape[0]):
-        dot += coefficients[i, d] * s[d]
-    return math.cos(math.pi * dot)
+        dot += by_dimension[d, i] * s[d]
+    return vecmath.cospi(dot)
 
 
 @njit(cache=True)
 def features(state, n, s, phi, active):
     """Every feature is active; only action a's block of phi(s, a) is ever written, the rest
-    stays 0."""
-    coefficients = state[0]
-    block = coefficients.shape[0]
+    stays 0. In passes along the block, each a loop that vectorises: the dot products, one
+    dimension at a time (the same sums in the same order as :func:`cosine`'s), the cosines, the
+    features."""
+    by_dimension, values = state
+    block = values.shape[0]
     list_all(active, n)
     for i in range(block):
-        value = cosine(coefficients, i, s)
-        for a in range(phi.shape[1]):
-            phi[a * block + i, a] = value
+        values[i] = by_dimension[0, i] * s[0]
+    for d in range(1, s.shape[0]):
+        for i in range(block):
+            values[i] += by_dimension[d, i] * s[d]
+    for i in range(block):
+        values[i] = vecmath.cospi(values[i])
+    for a in range(phi.shape[1]):
+        for i in range(block):
+            phi[a * block + i, a] = values[i]
 
 
 @njit(cache=True)
 def refresh(state, j, s, phi, active):
-    coefficients = state[0]
-    a, i = divmod(j, coefficients.shape[0])
+    a, i = divmod(j, state[1].shape[0])
     phi[j] = 0.0
-    phi[j, a] = cosine(coefficients, i, s)
+    phi[j, a] = cosine(state[0], i, s)
 
 
 def coefficient_matrix(order: int, n_dims: int) -> np.ndarray:
@@ -113,7 +123,8 @@ class Fourier(FixedBasis):
             f"Fourier(order={self.order}) in {self.n_dims} dimensions", count, "lower the order"
         )
         self.coefficients = coefficient_matrix(self.order, self.n_dims)
-        self.state = (self.coefficients,)
+        # one row per dimension, for the passes along the block; and the passes' scratch
+        self.state = (np.ascontiguousarray(self.coefficients.T), np.zeros(len(self.coefficients)))
         self.n_features = self.coefficients.shape[0] * self.n_actions
 
     def step_scale(self) -> np.ndarray:

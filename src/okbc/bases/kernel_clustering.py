@@ -31,9 +31,9 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from okbc import _vecmath as vecmath
 from okbc._jit import njit
 from okbc.bases.base import (
-    EXP_IS_ZERO,
     MAX_FEATURES,
     Basis,
     BasisKernels,
@@ -68,6 +68,9 @@ class ClusterState(NamedTuple):
     # vectorises; saved files keep one row per cluster (TRANSPOSED).
     mu: np.ndarray  # centroids, (n_dims, capacity)
     variance: np.ndarray  # diagonal covariances, (n_dims, capacity)
+    # 1 / variance, updated with it and rebuilt on load, never saved: the distance pass
+    # multiplies instead of dividing
+    precision: np.ndarray  # (n_dims, capacity)
     counts: np.ndarray  # n_{j,m}, (capacity, n_actions)
     totals: np.ndarray  # nu_j = sum_m n_{j,m}, (capacity,)
     # p_{j,m} = n_{j,m} / nu_j, the same division done once where the counts change rather
@@ -77,8 +80,8 @@ class ClusterState(NamedTuple):
     distances: np.ndarray
 
 
-CONSTANTS, INITIAL_VARIANCE, MU, VARIANCE, COUNTS, TOTALS, PROBABILITIES, DISTANCES = range(
-    len(ClusterState._fields)
+CONSTANTS, INITIAL_VARIANCE, MU, VARIANCE, PRECISION, COUNTS, TOTALS, PROBABILITIES, DISTANCES = (
+    range(len(ClusterState._fields))
 )
 LEARNED = ("mu", "variance", "counts", "totals")  # what save() stores; the rest is rebuilt
 TRANSPOSED = ("mu", "variance")  # stored one row per dimension, saved one row per cluster
@@ -99,9 +102,7 @@ CONSTANT_FIELDS = np.dtype(
 @njit(cache=True)
 def kernel_of_distance(q):
     """K_s = exp(-q / 2) (Eq. 10) of the squared Mahalanobis distance q."""
-    if q > 2.0 * EXP_IS_ZERO:
-        return 0.0  # what exp returns there, without its slow path
-    return math.exp(-0.5 * q)
+    return vecmath.exp(-0.5 * q)
 
 
 @njit(cache=True)
@@ -110,23 +111,23 @@ def features(state, n, s, phi, active):
     clusters whose K_s is not 0 are the active rows, or every cluster when most are (the
     learners' loops then need no indirection).
 
-    The distances first, one dimension at a time along the clusters (a loop that vectorises),
-    then the kernels: the same sums in the same order as :func:`refresh`'s.
+    In passes along the clusters, each a loop that vectorises: the distances, one dimension at
+    a time; the kernels; the features. The same sums in the same order as :func:`refresh`'s.
     """
-    mu, variance, probabilities = state[MU], state[VARIANCE], state[PROBABILITIES]
+    mu, precision, probabilities = state[MU], state[PRECISION], state[PROBABILITIES]
     q = state[DISTANCES]
     for j in range(n):
         diff = s[0] - mu[0, j]
-        q[j] = diff * diff / variance[0, j]
+        q[j] = diff * diff * precision[0, j]
     for d in range(1, s.shape[0]):
         for j in range(n):
             diff = s[d] - mu[d, j]
-            q[j] += diff * diff / variance[d, j]
+            q[j] += diff * diff * precision[d, j]
     for j in range(n):
-        k_s = kernel_of_distance(q[j])
+        q[j] = kernel_of_distance(q[j])
+    for j in range(n):
         for a in range(phi.shape[1]):
-            phi[j, a] = k_s * probabilities[j, a]
-        q[j] = k_s
+            phi[j, a] = q[j] * probabilities[j, a]
     count = 0
     for j in range(n):  # without a branch: the loop above keeps its pace
         active[count + 1] = j
@@ -139,11 +140,11 @@ def features(state, n, s, phi, active):
 @njit(cache=True)
 def refresh(state, j, s, phi, active):
     """Row j of :func:`features`, after cluster j changed."""
-    mu, variance, probabilities = state[MU], state[VARIANCE], state[PROBABILITIES]
+    mu, precision, probabilities = state[MU], state[PRECISION], state[PROBABILITIES]
     q = 0.0
     for d in range(s.shape[0]):
         diff = s[d] - mu[d, j]
-        q += diff * diff / variance[d, j]
+        q += diff * diff * precision[d, j]
     k_s = kernel_of_distance(q)
     for a in range(phi.shape[1]):
         phi[j, a] = k_s * probabilities[j, a]
@@ -159,6 +160,7 @@ def create_cluster(state, k, s, a):
     for d in range(s.shape[0]):
         mu[d, k] = s[d]
         state[VARIANCE][d, k] = state[INITIAL_VARIANCE][d]
+        state[PRECISION][d, k] = 1.0 / state[INITIAL_VARIANCE][d]
     counts[k] = c.other_count
     counts[k, a] = c.created_count
     totals[k] = counts[k].sum()
@@ -186,6 +188,7 @@ def adapt_winner(state, j, s, a, kernel_value):
         else:
             variance[d, j] += rate * (diff * diff)  # Eq. 14
         variance[d, j] = max(variance[d, j], MIN_VARIANCE)
+        state[PRECISION][d, j] = 1.0 / variance[d, j]
     counts[j, a] += 1.0  # Eq. 15
     totals[j] += 1.0
     update_probabilities(state, j)
@@ -218,6 +221,7 @@ def grow(state, capacity):
         state[INITIAL_VARIANCE],
         grow_columns(state[MU], capacity, 0.0),
         grow_columns(state[VARIANCE], capacity, 1.0),
+        grow_columns(state[PRECISION], capacity, 1.0),
         grow_rows(state[COUNTS], capacity, 1.0),
         grow_rows(state[TOTALS], capacity, 1.0),
         grow_rows(state[PROBABILITIES], capacity, 1.0),
@@ -334,6 +338,7 @@ class KernelClustering(Basis):
                 initial_variance=np.ascontiguousarray(sigma**2),
                 mu=np.zeros((d, cap)),
                 variance=np.ones((d, cap)),
+                precision=np.ones((d, cap)),
                 counts=np.ones((cap, m)),
                 totals=np.ones(cap),
                 probabilities=np.ones((cap, m)),
@@ -460,9 +465,14 @@ class KernelClustering(Basis):
         }
         probabilities = np.ones_like(learned["counts"])
         probabilities[:n] = learned["counts"][:n] / learned["totals"][:n, None]
+        precision = np.ones_like(learned["variance"])
+        precision[:, :n] = 1.0 / learned["variance"][:, :n]
         self.state = tuple(
             self.named_state._replace(
-                **learned, probabilities=probabilities, distances=np.zeros(capacity)
+                **learned,
+                precision=precision,
+                probabilities=probabilities,
+                distances=np.zeros(capacity),
             )
         )
         self.n_features = int(n)

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from okbc import _vecmath as vecmath
 from okbc._jit import njit
 from okbc.bases.base import (
     BasisKernels,
@@ -36,7 +37,7 @@ def gaussian(centres, i, s, inverse_two_variance):
     for d in range(s.shape[0]):
         diff = s[d] - centres[i, d]
         distance += diff * diff
-    return math.exp(-distance * inverse_two_variance)
+    return vecmath.exp(-distance * inverse_two_variance)
 
 
 @njit(cache=True)

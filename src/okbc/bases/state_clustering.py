@@ -28,19 +28,19 @@ ingredient is an option so that an ablation is a sweep:
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
 
+from okbc import _vecmath as vecmath
 from okbc._jit import njit
 from okbc.bases.base import (
-    EXP_IS_ZERO,
     MAX_FEATURES,
     Basis,
     BasisKernels,
     check_widths,
     grow_rows,
+    list_all,
     list_row,
     widths_param,
     widths_per_dimension,
@@ -52,7 +52,8 @@ MAX_LEVELS = 8  # widths up to 128 times the finest
 # No warning below this many centres; above it, more than one per two steps is a runaway.
 RUNAWAY_CENTRES = 10_000
 # The kernels receive the state as a plain tuple, read through these indices.
-CONSTANTS, INVERSE_TWO_VARIANCE, CENTRES, LEVEL, IN_USE = range(5)
+# KERNELS is the features pass's scratch: K_j(s) per centre, never saved.
+CONSTANTS, INVERSE_TWO_VARIANCE, CENTRES, LEVEL, IN_USE, KERNELS = range(6)
 LEARNED = ("centres", "level")  # what save() stores; the rest is rebuilt
 CONSTANT_FIELDS = np.dtype(
     [
@@ -74,9 +75,7 @@ def kernel(state, s, j):
     for d in range(s.shape[0]):
         diff = s[d] - centres[j, d]
         q += diff * diff * inverse_two_variance[level, d]
-    if q > EXP_IS_ZERO:
-        return 0.0  # what exp returns there, without its slow path
-    return math.exp(-q)
+    return vecmath.exp(-q)
 
 
 @njit(cache=True)
@@ -92,25 +91,38 @@ def normalizer(state, s):
 
 @njit(cache=True)
 def features(state, n, s, phi, active):
-    """Centre j's kernel in row j * n_actions + a for action a; the rows of the centres whose
-    kernel is not 0 are active."""
+    """Centre j's kernel in row j * n_actions + a for action a (its only non-zero entry, the
+    only one ever written); the rows of the centres whose kernel is not 0 are active, or every
+    row when most are. In passes along the centres, each a loop that vectorises: the distances,
+    one dimension at a time (the same sums in the same order as :func:`kernel`'s), the kernels,
+    the features."""
     n_actions = phi.shape[1]
-    phi[:n] = 0.0
+    m = n // n_actions
+    centres, inverse_two_variance = state[CENTRES], state[INVERSE_TWO_VARIANCE]
+    level, values = state[LEVEL], state[KERNELS]
+    for j in range(m):
+        diff = s[0] - centres[j, 0]
+        values[j] = diff * diff * inverse_two_variance[level[j], 0]
+    for d in range(1, s.shape[0]):
+        for j in range(m):
+            diff = s[d] - centres[j, d]
+            values[j] += diff * diff * inverse_two_variance[level[j], d]
     total = 0.0
+    for j in range(m):
+        values[j] = vecmath.exp(-values[j])
+    for j in range(m):
+        total += values[j]
+    divide = state[CONSTANTS][0].normalized and total > 0.0
     count = 0
-    for j in range(n // n_actions):
-        value = kernel(state, s, j)
-        total += value
+    for j in range(m):
+        value = values[j] / total if divide else values[j]
         for a in range(n_actions):
             phi[j * n_actions + a, a] = value
-        if value != 0.0:
-            for a in range(n_actions):
-                count += 1
-                active[count] = j * n_actions + a
+            active[count + 1 + a] = j * n_actions + a
+        count += n_actions * (values[j] != 0.0)  # without a branch
     active[0] = count
-    if state[CONSTANTS][0].normalized and total > 0.0:
-        for f in range(n):
-            phi[f, f % n_actions] /= total
+    if 2 * count > n:
+        list_all(active, n)
 
 
 @njit(cache=True)
@@ -170,6 +182,7 @@ def grow(state, capacity):
         grow_rows(state[CENTRES], centres, 0.0),
         grow_rows(state[LEVEL], centres, 0),
         state[IN_USE],
+        grow_rows(state[KERNELS], centres, 0.0),
     )
 
 
@@ -267,6 +280,7 @@ class StateClustering(Basis):
             np.zeros((capacity, self.n_dims)),
             np.zeros(capacity, dtype=np.int64),
             np.zeros(1, dtype=np.int64),
+            np.zeros(capacity),
         )
         self.n_features = 0
 
@@ -375,5 +389,6 @@ class StateClustering(Basis):
             np.ascontiguousarray(centres),
             np.ascontiguousarray(level),
             np.array([m], dtype=np.int64),
+            np.zeros(capacity),
         )
         self.n_features = int(n_features)

@@ -8,8 +8,8 @@ from pathlib import Path
 
 PACKAGE = Path(__file__).parent
 # The modules whose code decides a run's numbers: the tasks, bases and learners, their random
-# generator, vectorised functions and compilation, the checks of their settings, and how an experiment builds, seeds
-# and runs them. A result made by other versions of these is not reused.
+# generator, vectorised functions and compilation, the checks of their settings, and how an
+# experiment builds, seeds and runs them. A result made by other versions of these is not reused.
 LEARNING_CODE = (
     "envs",
     "bases",

@@ -26,13 +26,14 @@ print("| task | sigma0 | mean steps per episode [95% CI] | diverged |")
 print("|---|---|---|---|")
 for folder in folders:
     path = folder / "summary.csv" if folder.is_dir() else folder
+    task = folder.name if folder.is_dir() else path.name  # a sweep folder is named by its task
     rows = list(csv.DictReader(path.read_text().splitlines()))
     for value in sorted({r["sigma0"] for r in rows}, key=float):
         chosen = [r for r in rows if r["sigma0"] == value]
         mean, (low, high) = mean_interval(np.array([float(r["mean_steps"]) for r in chosen]))
         diverged = sum(r["diverged"] == "True" for r in chosen)
-        bounds.setdefault(value, {})[path.name] = high
-        print(f"| {path.name} | {value} | {mean:,.0f} [{low:,.0f}, {high:,.0f}] | {diverged} |")
+        bounds.setdefault(value, {})[task] = high
+        print(f"| {task} | {value} | {mean:,.0f} [{low:,.0f}, {high:,.0f}] | {diverged} |")
 best = {task: min(b[task] for b in bounds.values()) for task in next(iter(bounds.values()))}
 worst = {v: max(b[t] / best[t] for t in b) for v, b in bounds.items()}
 print("\nworst relative upper bound:", {v: round(w, 2) for v, w in worst.items()})

@@ -26,15 +26,15 @@ docs: $(VENV)/.installed-test
 reproduce: $(VENV)/.installed-test
 	$(BIN)/okbc reproduce
 
-# The full study (sensitivity, tuned settings) behind docs/results/REPORT.md: about 10 minutes on 2 cores.
+# The full study (sensitivity, tuned settings) behind docs/results/REPORT.md: about 7 minutes on 2 cores.
 results: $(VENV)/.installed-test
 	$(BIN)/okbc reproduce --full --out results/full --report docs/results
 
-# The full benchmark behind docs/results/BENCHMARK.md: about 45 minutes on 2 cores.
+# The full benchmark behind docs/results/BENCHMARK.md: about 20 minutes on 2 cores.
 benchmark: $(VENV)/.installed-test
 	$(BIN)/okbc benchmark --full --out results/benchmark-full --report docs/results
 
-# docs/results/ONLINE_BASIS.md: the state clustering's ablation on tuning seeds (about 15 minutes
+# docs/results/ONLINE_BASIS.md: the state clustering's ablation on tuning seeds (about a minute
 # on 2 cores) and its benchmark rows; after `make benchmark`.
 ABLATIONS := mountain_car acrobot cartpole_rlglue_reward
 online-basis: $(VENV)/.installed-test

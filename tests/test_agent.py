@@ -45,8 +45,8 @@ def sarsa_update(phi_s, a, w, e, scale, settings, phi_next=None, a_next=-1, rewa
     n = phi_s.shape[0]
     every_row, traced = row_list(range(n), n), row_list(np.flatnonzero(e), n)
     return sarsa_lambda.update(
-        (e, traced), w, scale, phi_s, every_row, a, phi_next, every_row, a_next, n, reward,
-        terminated, settings,
+        (e, traced), w, scale, phi_s, every_row, a, phi_next, every_row, a_next,
+        np.zeros(phi_s.shape[1]), False, n, reward, terminated, settings,
     )  # fmt: skip
 
 
@@ -406,3 +406,31 @@ def test_q_values_sum_each_action_as_q_value_does(n_actions):
     sequential = [sum(phi[f, a] * w[f] for f in range(50)) for a in range(n_actions)]
     K.q_values(phi, nonzero, w, q)
     assert list(q) == sequential and nonzero[0] < 37
+
+
+@pytest.mark.parametrize("learner", ["sarsa_lambda", "true_online_sarsa_lambda", "online_lspi"])
+def test_an_update_reading_q_next_equals_one_that_sums_it_again(learner):
+    """The templates pass Q(s', .) as computed for the action choice when the basis changed
+    nothing since; the update must then give the bits it gives summing Q(s', a') itself."""
+    from okbc.agents import LEARNERS
+
+    rng = np.random.default_rng(3)
+    cls = LEARNERS[learner]
+    agent = cls(gym.make("okbc/MountainCar-v0"), Fourier(order=2), seed=1)
+    n = agent.basis.n_features
+    phi_s, active_s = agent.basis.feature_matrix(rng.random(2))
+    phi_next, active_next = agent.basis.feature_matrix(rng.random(2))
+    agent.w[:] = rng.normal(size=n)
+    q = np.zeros(3)
+    K.q_values(phi_next, active_next, agent.w, q)
+    results = []
+    for q_next, current in ((q, True), (np.full(3, np.nan), False)):
+        w, arrays = agent.w.copy(), tuple(a.copy() for a in agent._learner)
+        delta = cls.kernels.update(
+            arrays, w, agent.scale, phi_s, active_s, 0, phi_next, active_next, 2, q_next,
+            current, n, -1.0, False, agent.settings,
+        )  # fmt: skip
+        results.append((delta, w, arrays))
+    (d1, w1, a1), (d2, w2, a2) = results
+    assert d1 == d2 and np.array_equal(w1, w2)
+    assert all(np.array_equal(x, y) for x, y in zip(a1, a2, strict=True))

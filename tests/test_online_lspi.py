@@ -55,8 +55,8 @@ def test_solved_weights_are_the_direct_lstdq_solution_on_a_batch():
         phi_s, active_s = basis.feature_matrix(s)
         phi_next, active_next = basis.feature_matrix(s_next)
         online_lspi.update(
-            arrays, w, np.ones(n), phi_s, active_s, a, phi_next, active_next, -1, n, reward,
-            terminated, learner_settings,
+            arrays, w, np.ones(n), phi_s, active_s, a, phi_next, active_next, -1, np.zeros(m),
+            False, n, reward, terminated, learner_settings,
         )  # fmt: skip
         # the same transition, by hand
         u = fourier_features(basis.coefficients, s, m)[:, a]

@@ -98,7 +98,21 @@ def test_each_weight_moves_by_alpha_over_n_tilings():
     phi, rows = agent.basis.feature_matrix([0.4, 0.5])
     learner = (agent.arrays["e"], agent.arrays["traced"])
     sarsa_lambda.update(
-        learner, agent.w, agent.scale, phi, rows, 0, phi, rows, -1, n, -1.0, True, agent.settings
+        learner,
+        agent.w,
+        agent.scale,
+        phi,
+        rows,
+        0,
+        phi,
+        rows,
+        -1,
+        np.zeros(3),
+        False,
+        n,
+        -1.0,
+        True,
+        agent.settings,
     )  # a terminal step from w = 0: delta = -1
     np.testing.assert_allclose(agent.w[phi[:, 0] == 1], 1.2 / 8 * -1.0)
     assert np.count_nonzero(agent.w) == 8

@@ -13,6 +13,7 @@ from okbc.bases import Fourier, KernelClustering
 from okbc.bases.base import row_list
 
 EVERY_ROW = row_list(range(3), 3)  # hand-made dense features: all three rows active
+NO_Q = np.zeros(2)  # no Q(s', .) computed before: the update sums it
 
 
 def settings(alpha, gamma, lam, normalize_alpha=False):
@@ -58,7 +59,7 @@ def test_three_updates_equal_van_seijens_algorithm_by_hand():
         q_old_hand = q_next
         delta = true_online_sarsa.update(
             (e, q_old, traced), ours, scale, phis[t], EVERY_ROW, a, phis[t + 1], EVERY_ROW,
-            actions[t + 1], 3, rewards[t], terminal[t], settings(alpha, gamma, lam),
+            actions[t + 1], NO_Q, False, 3, rewards[t], terminal[t], settings(alpha, gamma, lam),
         )  # fmt: skip
         assert delta == pytest.approx(delta_hand, rel=1e-12)
         np.testing.assert_allclose(ours, w_hand, rtol=1e-12)
@@ -137,8 +138,8 @@ def test_a_normalized_step_is_the_plain_one_at_alpha_over_phi_squared():
         w, e, q_old = np.array([0.1, 0.2, -0.3]), np.array([0.5, 0.0, 0.1]), np.array([0.05])
         traced = row_list(np.flatnonzero(e), 3)  # the features with a trace
         true_online_sarsa.update(
-            (e, q_old, traced), w, np.ones(3), phis, EVERY_ROW, 0, phis, EVERY_ROW, 1, 3, -1.0,
-            False,
+            (e, q_old, traced), w, np.ones(3), phis, EVERY_ROW, 0, phis, EVERY_ROW, 1, NO_Q, False,
+            3, -1.0, False,
             settings(alpha, 0.9, 0.8, normalize_alpha),
         )  # fmt: skip
         weights[normalize_alpha] = w

@@ -81,13 +81,15 @@ class LearnerKernels(NamedTuple):
 
     ``begin(arrays, settings)``
         Start of an episode (clear the traces).
-    ``update(arrays, w, scale, phi_s, active_s, a, phi_next, active_next, a_next, n, reward,
-    terminated, settings)``
+    ``update(arrays, w, scale, phi_s, active_s, a, phi_next, active_next, a_next, q_next,
+    q_is_current, n, reward, terminated, settings)``
         Learn from (s, a, r, s', a'): change ``w[:n]`` (per-feature step multipliers
         ``scale``) and the learner's arrays; returns the TD error. ``phi_s[:, a]`` is
         phi(s, a), ``phi_next[:, a_next]`` is phi(s', a'), each non-zero only on its
         ``active`` rows; when ``terminated`` there is no s' (``a_next`` is -1) and nothing to
-        bootstrap from.
+        bootstrap from. ``q_next`` holds Q(s', .) as the action was chosen by it, and
+        ``q_is_current`` says whether it still is (the basis changed nothing since): then
+        :func:`next_value` reads it instead of summing again.
     ``grow(arrays, capacity, settings) -> arrays``
         The same arrays with room for ``capacity`` features (new entries start as for a new
         feature: zero traces, zero statistics).
@@ -142,6 +144,15 @@ def q_values(phi, active, w, q):
             q1 += phi[f, a1] * w[f]
             q2 += phi[f, a2] * w[f]
         q[a0], q[a1], q[a2] = q0, q1, q2
+
+
+@njit(cache=True)
+def next_value(phi_next, active_next, w, a_next, q_next, q_is_current):
+    """Q(s', a'): read from ``q_next`` when it is current (:func:`q_values` summed the same
+    terms in the same order: the same bits), else summed again."""
+    if q_is_current:
+        return q_next[a_next]
+    return q_value(phi_next, active_next, w, a_next)
 
 
 @njit(cache=True)
@@ -249,7 +260,8 @@ def record_step(record, reward, delta):
 def visit(
     basis, n, s, a, phi_s, active_s, q, w, delta, settings, rng, s_prev, phi_prev, active_prev
 ):
-    """Let the basis adapt to x = (s, a) (Algorithm 1, lines 5-12); returns the new size.
+    """Let the basis adapt to x = (s, a) (Algorithm 1, lines 5-12); returns the new size and
+    whether any feature changed.
 
     ``q`` holds Q(s, .) before the visit and ``delta`` the latest TD error (for a basis that
     grows where the error is). The features that changed are recomputed in ``phi_s`` and, when
@@ -274,7 +286,7 @@ def visit(
             w[f] = q[feature_action(phi_s, f, a)]
         else:
             w[f] = 0.0
-    return n_new
+    return n_new, first < last or n_new != n
 
 
 @njit(cache=True)
@@ -296,7 +308,7 @@ def begin_episode(basis, n, w, learner, phi_s, active_s, q, s, settings, rng):
     features(basis, n, s, phi_s, active_s)
     q_values(phi_s, active_s, w, q)
     a = select_action(q, learner_exploration(learner, settings), rng)
-    n = visit(basis, n, s, a, phi_s, active_s, q, w, 0.0, settings, rng, s, None, None)
+    n, _ = visit(basis, n, s, a, phi_s, active_s, q, w, 0.0, settings, rng, s, None, None)
     return a, n
 
 
@@ -331,8 +343,8 @@ def transition(
     """
     if terminated:
         delta = learner_update(
-            learner, w, scale, phi_s, active_s, a, phi_next, active_next, -1, n, reward, True,
-            settings,
+            learner, w, scale, phi_s, active_s, a, phi_next, active_next, -1, q, False, n,
+            reward, True, settings,
         )  # fmt: skip
         record_step(record, reward, delta)
         return -1, n, delta
@@ -342,20 +354,20 @@ def transition(
     a_next = select_action(q, learner_exploration(learner, settings), rng)
     p = settings[0]
     if p.cluster_first:
-        n = visit(
+        n, changed = visit(
             basis, n, s_next, a_next, phi_next, active_next, q, w, last_delta, settings, rng,
             s, phi_s, active_s,
         )  # fmt: skip
         delta = learner_update(
-            learner, w, scale, phi_s, active_s, a, phi_next, active_next, a_next, n, reward,
-            False, settings,
+            learner, w, scale, phi_s, active_s, a, phi_next, active_next, a_next, q,
+            not changed, n, reward, False, settings,
         )  # fmt: skip
-    else:
+    else:  # q is Q(s', .) of these features and weights: the update comes first
         delta = learner_update(
-            learner, w, scale, phi_s, active_s, a, phi_next, active_next, a_next, n, reward,
-            False, settings,
+            learner, w, scale, phi_s, active_s, a, phi_next, active_next, a_next, q, True, n,
+            reward, False, settings,
         )  # fmt: skip
-        n = visit(
+        n, _ = visit(
             basis, n, s_next, a_next, phi_next, active_next, q, w, delta, settings, rng,
             s_next, None, None,
         )  # fmt: skip

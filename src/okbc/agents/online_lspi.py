@@ -48,23 +48,27 @@ def begin(arrays, settings):
 
 
 @njit(cache=True)
-def greedy(phi, active, w):
-    """(argmax_a Q(s, a), its value); the first of equals."""
-    best_action, best = 0, q_value(phi, active, w, 0)
+def greedy(phi, active, w, q, q_is_current):
+    """(argmax_a Q(s, a), its value); the first of equals. Q(s, .) is read from ``q`` when it
+    is current (the same sums, to the bit), else summed again."""
+    best_action = 0
+    best = q[0] if q_is_current else q_value(phi, active, w, 0)
     for a in range(1, phi.shape[1]):
-        value = q_value(phi, active, w, a)
+        value = q[a] if q_is_current else q_value(phi, active, w, a)
         if value > best:
             best_action, best = a, value
     return best_action, best
 
 
 @njit(cache=True)
-def update(arrays, w, scale, phi_s, active_s, a, phi_next, active_next, a_next, n, reward,
-           terminated, settings):  # fmt: skip
+def update(arrays, w, scale, phi_s, active_s, a, phi_next, active_next, a_next, q_values_next,
+           q_is_current, n, reward, terminated, settings):  # fmt: skip
     inverse, b, transitions = arrays
     p = settings[0]
     q = q_value(phi_s, active_s, w, a)
-    h, q_next = (0, 0.0) if terminated else greedy(phi_next, active_next, w)
+    h, q_next = (
+        (0, 0.0) if terminated else greedy(phi_next, active_next, w, q_values_next, q_is_current)
+    )
     delta = reward + p.gamma * q_next - q
     # A += u v^T, u = phi(s, a), v = u - gamma phi(s', h(s')): A^-1 by Sherman-Morrison
     u_rows = np.empty(active_s[0], dtype=np.int64)  # the features where u is not zero

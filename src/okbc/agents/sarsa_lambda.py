@@ -27,6 +27,7 @@ from okbc._jit import njit
 from okbc.agents._kernels import (
     LearnerKernels,
     constant_exploration,
+    next_value,
     q_value,
     step_size,
     trace_rows,
@@ -49,11 +50,16 @@ def begin(arrays, settings):
 
 
 @njit(cache=True)
-def update(arrays, w, scale, phi_s, active_s, a, phi_next, active_next, a_next, n, reward,
-           terminated, settings):  # fmt: skip
+def update(arrays, w, scale, phi_s, active_s, a, phi_next, active_next, a_next, q_next,
+           q_is_current, n, reward, terminated, settings):  # fmt: skip
     e, traced = arrays
     p = settings[0]
-    target = reward if terminated else reward + p.gamma * q_value(phi_next, active_next, w, a_next)
+    if terminated:
+        target = reward
+    else:
+        target = reward + p.gamma * next_value(
+            phi_next, active_next, w, a_next, q_next, q_is_current
+        )
     delta = target - q_value(phi_s, active_s, w, a)
     decay = p.gamma * p.lam
     step = step_size(settings, phi_s, active_s, a) * delta

@@ -27,6 +27,7 @@ from okbc._jit import njit
 from okbc.agents._kernels import (
     LearnerKernels,
     constant_exploration,
+    next_value,
     q_value,
     step_size,
     trace_rows,
@@ -48,12 +49,16 @@ def begin(arrays, settings):
 
 
 @njit(cache=True)
-def update(arrays, w, scale, phi_s, active_s, a, phi_next, active_next, a_next, n, reward,
-           terminated, settings):  # fmt: skip
+def update(arrays, w, scale, phi_s, active_s, a, phi_next, active_next, a_next, q_values_next,
+           q_is_current, n, reward, terminated, settings):  # fmt: skip
     e, q_old, traced = arrays
     p = settings[0]
     q = q_value(phi_s, active_s, w, a)
-    q_next = 0.0 if terminated else q_value(phi_next, active_next, w, a_next)
+    q_next = (
+        0.0
+        if terminated
+        else next_value(phi_next, active_next, w, a_next, q_values_next, q_is_current)
+    )
     target = reward if terminated else reward + p.gamma * q_next
     delta = target - q
     decay = p.gamma * p.lam

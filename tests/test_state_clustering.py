@@ -4,6 +4,8 @@ keep Q continuous, and its checks of parameters and saved arrays."""
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 from gymnasium import spaces
@@ -218,3 +220,45 @@ def test_the_defaults_are_the_benchmarks_choice_on_mountain_car():
     assert chosen.pop("alpha") == StateClustering.default_alpha
     assert all(defaults[k] == v for k, v in chosen.items()), (chosen, defaults)
     assert StateClustering.default_normalize_alpha
+
+
+def test_one_level_of_raw_kernels_is_rlpys_nonparametric_local_bases():
+    """rlpy's NonparametricLocalBases (Representations/LocalBases.py): before each transition
+    it adds a Gaussian centre at s, and at s' unless terminal, when every feature there is below
+    ``max_similarity``; its kernel is exp(-sum_d ((s_d - c_d) / width_d)^2) with width = range /
+    ``resolution``, new weights 0 for every action, centres fixed. That is StateClustering with
+    one level, k_min = max_similarity, eta = 0, raw kernels and width 1 / (resolution sqrt 2)
+    of the scaled range (its exponent has the 1/2), written out here as rlpy does it."""
+    lo, high = np.array([-1.2, -0.07]), np.array([0.6, 0.07])
+    resolution, max_similarity = 5, 0.9
+    basis = StateClustering(
+        width=1 / (resolution * np.sqrt(2)),
+        levels=1,
+        k_min=max_similarity,
+        eta=0.0,
+        initial_capacity=1024,  # the helper visits without the agent's doubling
+    )
+    basis.bind(spaces.Box(lo, high, dtype=np.float64), N_ACTIONS)
+    width = (high - lo) / resolution
+    centres = np.zeros((0, 2))
+
+    def rlpy_phi(s):
+        return np.exp(-(((s - centres) / width) ** 2).sum(axis=1))
+
+    rng = np.random.default_rng(4)
+    path = lo + (high - lo) * (np.cumsum(rng.normal(0.0, 0.04, (300, 2)), axis=0) % 1.0)
+    for s, s_next in itertools.pairwise(path):
+        for x in (s, s_next):  # rlpy's pre_discover, both states
+            if np.all(rlpy_phi(x) < max_similarity):
+                centres = np.vstack([centres, x])
+        for x in (s, s_next):  # okbc: the basis visits each state the agent reaches
+            visit(basis, (x - lo) / (high - lo))
+    assert 10 < len(centres) == basis.n_centres
+    np.testing.assert_allclose(basis.centres, centres, rtol=1e-15, atol=1e-15)
+    for s in path[::25]:  # and the features: rlpy's kernel in each action's block
+        phi = phi_of(basis, (s - lo) / (high - lo))
+        for a in range(N_ACTIONS):
+            np.testing.assert_allclose(
+                phi[a : basis.n_features : N_ACTIONS, a], rlpy_phi(s), rtol=1e-12
+            )
+    assert basis.new_weight == "zero"

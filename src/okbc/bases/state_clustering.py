@@ -24,6 +24,11 @@ ingredient is an option so that an ablation is a sweep:
   zero weights keep Q unchanged everywhere;
 * the learner's ``normalize_alpha`` (alpha / phi^T phi), which keeps the step stable while the
   features' norm changes as centres appear.
+
+With one level, ``eta=0``, raw kernels and ``width = 1 / (resolution * sqrt(2))`` it is rlpy's
+``NonparametricLocalBases`` (a Gaussian of width range / resolution, no 1/2 in its exponent,
+added where every feature is below ``max_similarity`` = ``k_min``, new weights 0):
+``tests/test_state_clustering.py`` runs the two side by side.
 """
 
 from __future__ import annotations

@@ -35,7 +35,7 @@ from okbc._jit import njit
 from okbc.agents._kernels import LearnerKernels, q_value
 from okbc.agents.base import LinearAgent
 from okbc.bases import Basis
-from okbc.bases.base import grow_rows
+from okbc.bases.base import copy_into, grow_rows
 from okbc.validation import check_in_range, check_int
 
 # The inverse takes 8 n^2 bytes: 2 GiB at 16,384 features.
@@ -126,10 +126,7 @@ def solve(inverse, b, n, w):
 @njit(cache=True)
 def grow(arrays, capacity, settings):
     inverse, b, transitions = arrays
-    grown = np.zeros((capacity, capacity))
-    for i in range(inverse.shape[0]):
-        for j in range(inverse.shape[1]):
-            grown[i, j] = inverse[i, j]
+    grown = copy_into(np.zeros((capacity, capacity)), inverse)
     for i in range(inverse.shape[0], capacity):  # a new feature's block of A + delta I is delta
         grown[i, i] = 1.0 / settings[0].regularization
     return grown, grow_rows(b, capacity, 0.0), transitions

@@ -291,22 +291,23 @@ def grow_rows(array, capacity, fill):
         for i in range(array.shape[0]):
             grown[i] = array[i]
         return grown
-    grown = np.full((capacity, array.shape[1]), fill, dtype=array.dtype)
-    for i in range(array.shape[0]):
-        for j in range(array.shape[1]):
-            grown[i, j] = array[i, j]
-    return grown
+    return copy_into(np.full((capacity, array.shape[1]), fill, dtype=array.dtype), array)
 
 
 @njit(cache=True)
 def grow_columns(array, capacity, fill):
     """A 2-d ``array`` with its second axis enlarged to ``capacity``, new columns set to
     ``fill``."""
-    grown = np.full((array.shape[0], capacity), fill, dtype=array.dtype)
-    for i in range(array.shape[0]):
-        for j in range(array.shape[1]):
-            grown[i, j] = array[i, j]
-    return grown
+    return copy_into(np.full((array.shape[0], capacity), fill, dtype=array.dtype), array)
+
+
+@njit(cache=True)
+def copy_into(target, source):
+    """``target`` with the 2-d ``source`` copied into its leading rows and columns."""
+    for i in range(source.shape[0]):
+        for j in range(source.shape[1]):
+            target[i, j] = source[i, j]
+    return target
 
 
 def row_list(rows, capacity: int) -> np.ndarray:
@@ -333,6 +334,25 @@ def list_all(active, n):
     active[0] = n
     for f in range(n):
         active[f + 1] = f
+
+
+@njit(cache=True)
+def list_nonzero(active, kernels, m, width):
+    """List the rows of the ``m`` kernels that are not 0, kernel j owning rows j * width to
+    j * width + width - 1, or every row when most kernels are not 0 (the learners' loops then
+    need no indirection). Counted first, so that the list is written once."""
+    count = 0
+    for j in range(m):
+        count += kernels[j] != 0.0
+    if 2 * count > m:
+        list_all(active, m * width)
+        return
+    listed = 0
+    for j in range(m):  # without a branch: a kernel's rows are written, then kept or not
+        for r in range(width):
+            active[listed + 1 + r] = j * width + r
+        listed += width * (kernels[j] != 0.0)
+    active[0] = listed
 
 
 @njit(cache=True)

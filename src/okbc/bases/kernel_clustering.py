@@ -41,7 +41,7 @@ from okbc.bases.base import (
     every_row,
     grow_columns,
     grow_rows,
-    list_all,
+    list_nonzero,
     list_row,
     widths_param,
     widths_per_dimension,
@@ -128,13 +128,7 @@ def features(state, n, s, phi, active):
     for j in range(n):
         for a in range(phi.shape[1]):
             phi[j, a] = q[j] * probabilities[j, a]
-    count = 0
-    for j in range(n):  # without a branch: the loop above keeps its pace
-        active[count + 1] = j
-        count += q[j] != 0.0
-    active[0] = count
-    if 2 * count > n:
-        list_all(active, n)
+    list_nonzero(active, q, n, 1)
 
 
 @njit(cache=True)

@@ -45,7 +45,7 @@ from okbc.bases.base import (
     BasisKernels,
     check_widths,
     grow_rows,
-    list_all,
+    list_nonzero,
     list_row,
     widths_param,
     widths_per_dimension,
@@ -118,16 +118,11 @@ def features(state, n, s, phi, active):
     for j in range(m):
         total += values[j]
     divide = state[CONSTANTS][0].normalized and total > 0.0
-    count = 0
     for j in range(m):
         value = values[j] / total if divide else values[j]
         for a in range(n_actions):
             phi[j * n_actions + a, a] = value
-            active[count + 1 + a] = j * n_actions + a
-        count += n_actions * (values[j] != 0.0)  # without a branch
-    active[0] = count
-    if 2 * count > n:
-        list_all(active, n)
+    list_nonzero(active, values, m, n_actions)
 
 
 @njit(cache=True)

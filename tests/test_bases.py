@@ -216,6 +216,7 @@ def test_unbounded_observations_need_state_bounds():
         ("kernel_clustering", {"sigma0": 0.01}),  # narrow: many kernels exactly 0
         ("kernel_clustering", {}),
         ("state_clustering", {"width": 0.02}),
+        ("state_clustering", {"width": 0.005, "levels": 1}),  # narrow: lists of some centres
         ("state_clustering", {"normalized": True}),
         ("fourier", {}),
         ("rbf", {}),
@@ -231,13 +232,17 @@ def test_features_list_their_active_rows_and_clear_the_last_ones(name, params):
     basis = agent.basis
     rng = np.random.default_rng(7)
     phi, active = basis.feature_matrix(rng.random(2))
+    partial = 0  # states whose list is neither empty nor every row
     for s in rng.random((30, 2)):
         basis.kernels.features(basis.state, basis.n_features, s, phi, active)
         fresh, listed = basis.feature_matrix(s)
         assert np.array_equal(phi, fresh)
         rows = active[1 : active[0] + 1]
+        partial += 0 < active[0] < basis.n_features
         assert np.array_equal(active[: active[0] + 1], listed[: listed[0] + 1])
         assert (np.diff(rows) > 0).all() and (rows < basis.n_features).all()
         assert set(np.flatnonzero(phi.any(axis=1))) <= set(rows)
     if name == "tile_coding":  # a sparse basis lists what it uses, not everything
         assert active[0] <= basis.n_tilings * basis.n_actions < basis.n_features
+    if params.get("sigma0") == 0.01 or params.get("width") == 0.005:  # both ways of listing
+        assert 0 < partial < 30

@@ -14,7 +14,7 @@ from gymnasium import spaces
 from gymnasium.envs.classic_control import MountainCarEnv
 
 import okbc  # noqa: F401
-from okbc.agents import DivergenceError, SarsaLambda, sarsa_lambda
+from okbc.agents import DivergenceError, OnlineLSPI, SarsaLambda, sarsa_lambda
 from okbc.agents import _kernels as K
 from okbc.agents.base import AgentFileError
 from okbc.bases import Fourier, KernelClustering
@@ -356,6 +356,23 @@ def test_a_crafted_agent_file_is_refused_naming_the_field(tmp_path, change, fiel
     path = crafted(agent.save(tmp_path / "agent.npz"), tmp_path, change)
     with pytest.raises(AgentFileError, match=re.escape(field)):
         SarsaLambda.load(path)
+
+
+@pytest.mark.parametrize(
+    ("change", "field"),
+    [
+        (_set("learner.window_actions", lambda a: np.full_like(a, 3)), "window_actions holds 3"),
+        (_set("learner.window_actions", lambda a: np.full_like(a, -1)), "window_actions holds -1"),
+        (_set("learner.transitions", lambda a: -a), "transitions=-"),
+        (_set("learner.window_states", lambda a: a[:, :1]), "window_states"),
+    ],
+)
+def test_a_crafted_window_of_online_lspi_is_refused(tmp_path, change, field):
+    agent = OnlineLSPI(gym.make("okbc/MountainCar-v0"), KernelClustering(), window=50, seed=0)
+    agent.learn(episodes=1)
+    path = crafted(agent.save(tmp_path / "agent.npz"), tmp_path, change)
+    with pytest.raises(AgentFileError, match=re.escape(field)):
+        OnlineLSPI.load(path)
 
 
 def test_an_array_header_claiming_terabytes_is_refused_before_reading(tmp_path):

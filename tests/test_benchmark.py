@@ -4,6 +4,7 @@ rows that rerun with ``okbc run``, resuming, and the statistics it ranks with.""
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import shlex
 
@@ -173,7 +174,7 @@ def test_the_external_check_is_reported(tiny):
     assert check["episodes"] == 4 and check["ci"][0] <= check["mean"] <= check["ci"][1]
 
 
-def test_running_again_resumes_and_a_different_suite_is_refused(tiny):
+def test_running_again_resumes_and_another_protocol_reuses_the_units_it_shares(tiny):
     suite, out = tiny
     units = sorted((out / "runs" / "units").iterdir())
     stamps = [p.stat().st_mtime_ns for p in units]
@@ -186,9 +187,13 @@ def test_running_again_resumes_and_a_different_suite_is_refused(tiny):
     bench.benchmark(out / "runs", out / "fewer", workers=1, stream=None, suite=fewer)
     assert [p.stat().st_mtime_ns for p in units] == stamps
     assert sorted((out / "runs" / "units").iterdir()) == units
-    other = Suite(Protocol("other", 2, 4), TASKS, METHODS, CHECK)
-    with pytest.raises(ValueError, match="holds a different benchmark"):
-        bench.benchmark(out / "runs", workers=1, stream=None, suite=other)
+    more = Suite(dataclasses.replace(TINY, report_runs=TINY.report_runs + 1), TASKS, METHODS, CHECK)
+    bench.benchmark(out / "runs", out / "more", workers=1, stream=None, suite=more)
+    assert [p.stat().st_mtime_ns for p in units] == stamps  # kept, and one more run per row
+    added = len(list((out / "runs" / "units").iterdir())) - len(units)
+    rows = json.loads((out / "more" / "BENCHMARK.json").read_text())["rows"]
+    assert {r["n_runs"] for r in rows} == {TINY.report_runs + 1}
+    assert added == 2 * (len(rows) + 1)  # a csv and a seal per new run: each row's, the check's
 
 
 def test_a_knob_of_several_settings_sets_them_all():

@@ -136,9 +136,13 @@ def test_growth_into_doubling_capacity_changes_no_number(learner, basis):
     doublings = int(np.ceil(np.log2(n / first)))  # stopping at a learner's limit
     expected = min(first * 2**doublings, small.basis.max_features)
     assert small.w.shape[0] == small.basis.capacity == expected
+    fresh = small.new_arrays(1), small.new_arrays(2)
     for name, array in small.arrays.items():
-        rows = array.shape[0] - (name in small.scratch_names) if array.ndim else 1
-        assert rows in (1, small.w.shape[0]), name  # a list holds its count first
+        if fresh[0][name].shape == fresh[1][name].shape:  # not per feature: never grows
+            assert array.shape == fresh[0][name].shape, name
+            continue
+        rows = array.shape[0] - (name in small.scratch_names)  # a list holds its count first
+        assert rows == small.w.shape[0], name
     assert_same_agent(small, large)
 
 

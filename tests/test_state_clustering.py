@@ -117,7 +117,7 @@ def test_continuous_new_weights_leave_q_unchanged_where_a_centre_is_created(norm
         basis.kernels.features(basis.state, n, s, phi, active)
         q_before = np.array([phi[:n, a] @ w[:n] for a in range(N_ACTIONS)])
         q[:] = q_before
-        n_new, changed = episode.visit(
+        n_new, changed, _ = episode.visit(
             basis.state, n, s, 0, phi, active, q, w, 0.0, settings, agent._rng, s, None, None
         )
         assert changed or n_new == n

@@ -265,3 +265,16 @@ def test_a_lost_scheduler_is_a_clear_error_and_finished_units_are_kept(tmp_path)
     assert "lost the Dask scheduler" in str(errors[0])
     assert "run the sweep again" in str(errors[0])
     assert list((tmp_path / "units").glob("*.csv"))  # what finished is still there
+
+
+def test_an_experiment_given_more_runs_keeps_the_units_it_had():
+    from dataclasses import replace
+
+    from okbc.experiments.config import Experiment
+    from okbc.experiments.sweep import Unit
+
+    fewer = Experiment(task="mountain_car", basis="fourier", runs=20, episodes=5)
+    more = replace(fewer, runs=50)
+    assert [Unit(fewer, r).id for r in range(20)] == [Unit(more, r).id for r in range(20)]
+    assert [fewer.run_seed(r) for r in range(20)] == [more.run_seed(r) for r in range(20)]
+    assert Unit(fewer, 0).id != Unit(replace(fewer, episodes=6), 0).id

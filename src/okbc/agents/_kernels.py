@@ -6,8 +6,9 @@ same numbers on both:
 * :func:`begin_episode` - the learner's start of episode, features of the first state, the
   first action and the basis's visit to it;
 * :func:`transition` - one environment transition: next features and action (Algorithm 1,
-  lines 3-4), the basis's visit (lines 5-12), the learner's update (line 13) and the basis's
-  discovery from its TD error;
+  lines 3-4), the basis's visit (lines 5-12), the learner's update (line 13), the basis's
+  discovery from its TD error, and, for a learner that remembers transitions, relearning
+  from them when the basis has changed (:func:`relearn`);
 * :func:`make_room` - the one place where capacity grows: the basis, the weights, the step
   sizes, the learner's own arrays and the feature buffers, together, by doubling;
 * :func:`run_episode` - the compiled path: a whole episode, the task's dynamics included.
@@ -19,7 +20,7 @@ The templates call three families of kernels by name, bound by :func:`specialize
 * the basis's :class:`okbc.bases.base.BasisKernels`: ``features``, ``refresh``, ``adapt``,
   ``grow``, ``discover``;
 * the learner's :class:`LearnerKernels` (below): ``begin``, ``update``, ``grow``,
-  ``exploration``;
+  ``exploration``, ``remember``, ``recall``, ``relearn``;
 * the task's ``step`` and ``observe`` (:mod:`okbc.envs._base`), for ``run_episode`` only.
 
 :func:`specialize` compiles a copy of the templates in which these names are one basis's,
@@ -77,6 +78,24 @@ EPISODE_RECORD = np.dtype(
 CHECK_FIELDS = ("outside_dims", "lowest", "highest")
 
 
+@njit(cache=True)
+def remember_nothing(arrays, s, a, reward, s_next, terminated, changed, settings):
+    """``LearnerKernels.remember`` of a learner that keeps no transitions."""
+    return 0
+
+
+@njit(cache=True)
+def recall_nothing(arrays, k, count):
+    """``LearnerKernels.recall`` of a learner that keeps no transitions (never called)."""
+    return np.empty(0), 0, 0.0, np.empty(0), False
+
+
+@njit(cache=True)
+def relearn_nothing(arrays, w, k, count, phi_s, active_s, a, phi_next, active_next, n, reward,
+                    terminated, settings):  # fmt: skip
+    """``LearnerKernels.relearn`` of a learner that keeps no transitions (never called)."""
+
+
 class LearnerKernels(NamedTuple):
     """A learner's numba kernels; ``arrays`` is the learner's tuple of arrays, in the order its
     class declares them (``LinearAgent.arrays``), and ``settings`` its structured settings.
@@ -97,12 +116,30 @@ class LearnerKernels(NamedTuple):
         feature: zero traces, zero statistics).
     ``exploration(arrays, settings) -> float``
         The probability of a random action now (epsilon-greedy; ties are always random).
+
+    A learner whose statistics hold features from the time of each transition (online LSPI's
+    A and b) may remember its latest transitions and relearn from them with the basis's
+    current features; the others keep the defaults, which remember nothing:
+
+    ``remember(arrays, s, a, reward, s_next, terminated, changed, settings) -> int``
+        Called after each transition's update, with its scaled states and whether the basis
+        changed features that existed before it; returns how many remembered transitions to
+        relearn from now (0: none).
+    ``recall(arrays, k, count) -> (s, a, reward, s_next, terminated)``
+        The k-th of the latest ``count`` remembered transitions, oldest first.
+    ``relearn(arrays, w, k, count, phi_s, active_s, a, phi_next, active_next, n, reward,
+    terminated, settings)``
+        Learn from the k-th of them, given its features now (``phi_next`` is not set when
+        ``terminated``): k = 0 starts afresh, k = count - 1 ends (sets ``w``).
     """
 
     begin: Any
     update: Any
     grow: Any
     exploration: Any
+    remember: Any = remember_nothing
+    recall: Any = recall_nothing
+    relearn: Any = relearn_nothing
 
 
 def make_settings(fields: tuple, **values) -> np.ndarray:
@@ -262,8 +299,8 @@ def record_step(record, reward, delta):
 def visit(
     basis, n, s, a, phi_s, active_s, q, w, delta, settings, rng, s_prev, phi_prev, active_prev
 ):
-    """Let the basis adapt to x = (s, a) (Algorithm 1, lines 5-12); returns the new size and
-    whether any feature changed.
+    """Let the basis adapt to x = (s, a) (Algorithm 1, lines 5-12); returns the new size,
+    whether any feature changed or was created, and whether one of the existing ones changed.
 
     ``q`` holds Q(s, .) before the visit and ``delta`` the latest TD error (for a basis that
     grows where the error is). The features that changed are recomputed in ``phi_s`` and, when
@@ -288,7 +325,7 @@ def visit(
             w[f] = q[feature_action(phi_s, f, a)]
         else:
             w[f] = 0.0
-    return n_new, first < last or n_new != n
+    return n_new, first < last or n_new != n, first < min(last, n)
 
 
 @njit(cache=True)
@@ -310,7 +347,7 @@ def begin_episode(basis, n, w, learner, phi_s, active_s, q, s, settings, rng):
     features(basis, n, s, phi_s, active_s)
     q_values(phi_s, active_s, w, q)
     a = select_action(q, learner_exploration(learner, settings), rng)
-    n, _ = visit(basis, n, s, a, phi_s, active_s, q, w, 0.0, settings, rng, s, None, None)
+    n = visit(basis, n, s, a, phi_s, active_s, q, w, 0.0, settings, rng, s, None, None)[0]
     return a, n
 
 
@@ -349,16 +386,19 @@ def transition(
             learner, w, scale, phi_s, active_s, a, phi_next, active_next, -1, q, False, n,
             reward, True, settings,
         )  # fmt: skip
-        n = discover(basis, n, s, a, phi_s, active_s, delta, w)
+        n_new = discover(basis, n, s, a, phi_s, active_s, delta, w)
+        count = learner_remember(learner, s, a, reward, s_next, True, n_new != n, settings)
+        if count > 0:
+            relearn(basis, n_new, w, learner, count, q, settings)
         record_step(record, reward, delta)
-        return -1, n, delta
+        return -1, n_new, delta
     record_state(record, s_next)  # a terminal state's features are never used: not checked
     features(basis, n, s_next, phi_next, active_next)
     q_values(phi_next, active_next, w, q)
     a_next = select_action(q, learner_exploration(learner, settings), rng)
     p = settings[0]
     if p.cluster_first:
-        n, changed = visit(
+        n, changed, moved = visit(
             basis, n, s_next, a_next, phi_next, active_next, q, w, last_delta, settings, rng,
             s, phi_s, active_s,
         )  # fmt: skip
@@ -371,15 +411,39 @@ def transition(
             learner, w, scale, phi_s, active_s, a, phi_next, active_next, a_next, q, True, n,
             reward, False, settings,
         )  # fmt: skip
-        n, _ = visit(
+        n, _, moved = visit(
             basis, n, s_next, a_next, phi_next, active_next, q, w, delta, settings, rng,
             s_next, None, None,
         )  # fmt: skip
     n_new = discover(basis, n, s, a, phi_s, active_s, delta, w)
     if n_new != n:
         features(basis, n_new, s_next, phi_next, active_next)
+    # A feature the visit creates is 0 at every earlier state it was not created for, as the
+    # learner's statistics assume; one that moved, or a discovery (which may deactivate its
+    # parents), changes features the statistics hold.
+    count = learner_remember(learner, s, a, reward, s_next, False, moved or n_new != n, settings)
+    if count > 0:
+        relearn(basis, n_new, w, learner, count, q, settings)
     record_step(record, reward, delta)
     return a_next, n_new, delta
+
+
+def relearn(basis, n, w, learner, count, q, settings):
+    """Let the learner relearn from the latest ``count`` transitions it remembers, each with
+    the basis's features as they are now (the statistics of a growing basis otherwise keep
+    every transition's features as they were at its time). ``q`` is only read for its size."""
+    capacity = w.shape[0]
+    phi_s, phi_next = np.zeros((capacity, q.shape[0])), np.zeros((capacity, q.shape[0]))
+    active_s, active_next = np.zeros(capacity + 1, np.int64), np.zeros(capacity + 1, np.int64)
+    for k in range(count):
+        s, a, reward, s_next, terminated = learner_recall(learner, k, count)
+        features(basis, n, s, phi_s, active_s)
+        if not terminated:
+            features(basis, n, s_next, phi_next, active_next)
+        learner_relearn(
+            learner, w, k, count, phi_s, active_s, a, phi_next, active_next, n, reward,
+            terminated, settings,
+        )  # fmt: skip
 
 
 @njit(cache=True)
@@ -493,8 +557,9 @@ def _unbound(*args):
 # The kernels bound by specialize(); here only so that the templates read as plain code.
 features = refresh = adapt = basis_grow = discover = _unbound
 learner_begin = learner_update = learner_grow = learner_exploration = _unbound
+learner_remember = learner_recall = learner_relearn = _unbound
 task_step = task_observe = _unbound
-_TEMPLATES = (visit, begin_episode, transition, make_room, run_episode)
+_TEMPLATES = (visit, begin_episode, transition, relearn, make_room, run_episode)
 
 
 @functools.cache

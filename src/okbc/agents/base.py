@@ -16,7 +16,8 @@ A learner is one module: its numba kernels (:class:`okbc.agents._kernels.Learner
   by ``learner_settings()``;
 * ``array_names`` and ``new_arrays(capacity)``: its own arrays by name (traces, statistics),
   and ``scratch_names``, those of them that hold nothing to save (a trace list: rebuilt empty on
-  load, never read from a file);
+  load, never read from a file); ``check_arrays`` refuses values of a loaded file that its
+  kernels may not be given (an index out of range);
 * its constructor: its settings, validated there, stored under their own names (they are what
   ``get_params``, ``save`` and ``okbc info`` report).
 
@@ -157,6 +158,10 @@ class LinearAgent:
     def new_arrays(self, capacity: int) -> dict[str, np.ndarray]:
         """The learner's arrays (``array_names``) for ``capacity`` features, as at the start."""
         raise NotImplementedError
+
+    def check_arrays(self, arrays: dict[str, np.ndarray]) -> None:
+        """Refuse (ValueError) saved learner arrays, of the right shapes and dtypes, whose
+        values the kernels may not be given: an index out of range, a negative count."""
 
     def feature_limit(self) -> int | None:
         """The most features this learner accepts (the basis is limited to it), or None."""
@@ -620,8 +625,9 @@ class LinearAgent:
             # Capacity doubles only when the basis is full: never more than twice the features.
             largest = min(max(start, 2 * n), basis.max_features)
             arrays = archive.arrays(agent._file_layout(), (start, largest))
-        try:  # the basis checks its arrays' values
+        try:  # the basis and the learner check their arrays' values
             basis.set_state({k[6:]: v for k, v in arrays.items() if k.startswith("basis.")}, n)
+            agent.check_arrays({k[8:]: v for k, v in arrays.items() if k.startswith("learner.")})
         except (TypeError, ValueError) as exc:
             raise AgentFileError(f"{path}: {exc}") from exc
         for name, saved in arrays.items():

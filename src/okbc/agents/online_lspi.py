@@ -24,6 +24,26 @@ zero (its block of the inverse at 1 / regularization), as if it had been zero at
 transition, so the regulariser holds its weight at 0 until transitions that see it accumulate;
 earlier transitions keep counting, evaluated for the greedy policy of their time. The weight a
 growing basis gives a new feature (``new_weight``) lasts until the next solve.
+
+That is exact for a basis that only adds features where none was active (a feature created at
+an uncovered state was 0 at the earlier ones), but not for one whose features move: the
+paper's clusters move and widen at every visit, and A keeps each transition's features as they
+were. So the learner remembers its latest ``window`` transitions (their scaled states) and,
+every ``relearn_every`` transitions, if the basis has since changed a feature that existed
+before (a move, or a discovery that deactivates parents), relearns from them: A and b afresh
+over the window with the current features, for the greedy policy of the current weights, then
+solved (one policy evaluation of offline LSPI over the window); older transitions are dropped.
+A relearning costs one update per remembered transition, so with ``window`` =
+``relearn_every`` it at most doubles the cost per step (it happens only when features moved).
+Measured with the paper's clustering (sigma0 0.06) on Mountain Car (RL-Glue), 40 episodes, 16
+seeds, relearning against none: with the benchmark's 128 features, where the clusters run out
+and the winners keep moving to cover new states, the median steps per episode went from 332 to
+309 (regularization 0.1) and 475 to 454 (1.0), over the last 10 episodes from 376 to 214 and
+481 to 268, and the runs above 1,000 from 3 to 1 and 5 to 2; with 1,024 features, where the
+clusters settle, from 249 to 305 and 290 to 334 (the last 10: 237 to 240, 302 to 266). The
+default is the first case's; ``window=0`` is the second's. Forgetting old transitions by a
+factor instead (A <- beta A, on an explicit A) was tried first: better on some seeds,
+worse on others.
 """
 
 from __future__ import annotations
@@ -40,6 +60,8 @@ from okbc.validation import check_in_range, check_int
 
 # The inverse takes 8 n^2 bytes: 2 GiB at 16,384 features.
 MAX_LSPI_FEATURES = 1 << 14
+# Relearning costs one update per remembered transition.
+MAX_WINDOW = 1 << 20
 
 
 @njit(cache=True)
@@ -63,13 +85,27 @@ def greedy(phi, active, w, q, q_is_current):
 @njit(cache=True)
 def update(arrays, w, scale, phi_s, active_s, a, phi_next, active_next, a_next, q_values_next,
            q_is_current, n, reward, terminated, settings):  # fmt: skip
-    inverse, b, transitions = arrays
+    inverse, b, transitions = arrays[:3]
     p = settings[0]
+    delta = accumulate(
+        inverse, b, w, phi_s, active_s, a, phi_next, active_next, q_values_next, q_is_current, n,
+        reward, terminated, p.gamma,
+    )  # fmt: skip
+    transitions[0] += 1
+    if transitions[0] % p.solve_every == 0:
+        solve(inverse, b, n, w)
+    return delta
+
+
+@njit(cache=True)
+def accumulate(inverse, b, w, phi_s, active_s, a, phi_next, active_next, q_values_next,
+               q_is_current, n, reward, terminated, gamma):  # fmt: skip
+    """Add one transition to A^-1 (Sherman-Morrison) and b; returns its TD error."""
     q = q_value(phi_s, active_s, w, a)
     h, q_next = (
         (0, 0.0) if terminated else greedy(phi_next, active_next, w, q_values_next, q_is_current)
     )
-    delta = reward + p.gamma * q_next - q
+    delta = reward + gamma * q_next - q
     # A += u v^T, u = phi(s, a), v = u - gamma phi(s', h(s')): A^-1 by Sherman-Morrison
     u_rows = np.empty(active_s[0], dtype=np.int64)  # the features where u is not zero
     k = 0
@@ -93,7 +129,7 @@ def update(arrays, w, scale, phi_s, active_s, a, phi_next, active_next, a_next, 
         i = min(row_s, row_next)
         m_s += row_s == i
         m_next += row_next == i
-        v = phi_s[i, a] if terminated else phi_s[i, a] - p.gamma * phi_next[i, h]
+        v = phi_s[i, a] if terminated else phi_s[i, a] - gamma * phi_next[i, h]
         if v != 0.0:
             for j in range(n):
                 v_inverse[j] += v * inverse[i, j]
@@ -107,9 +143,6 @@ def update(arrays, w, scale, phi_s, active_s, a, phi_next, active_next, a_next, 
                 inverse[i, j] -= c * v_inverse[j]
     for m in range(k):
         b[u_rows[m]] += phi_s[u_rows[m], a] * reward
-    transitions[0] += 1
-    if transitions[0] % p.solve_every == 0:
-        solve(inverse, b, n, w)
     return delta
 
 
@@ -125,11 +158,56 @@ def solve(inverse, b, n, w):
 
 @njit(cache=True)
 def grow(arrays, capacity, settings):
-    inverse, b, transitions = arrays
+    inverse, b = arrays[:2]
     grown = copy_into(np.zeros((capacity, capacity)), inverse)
     for i in range(inverse.shape[0], capacity):  # a new feature's block of A + delta I is delta
         grown[i, i] = 1.0 / settings[0].regularization
-    return grown, grow_rows(b, capacity, 0.0), transitions
+    return (grown, grow_rows(b, capacity, 0.0)) + arrays[2:]  # noqa: RUF005 (numba: no *)
+
+
+@njit(cache=True)
+def remember(arrays, s, a, reward, s_next, terminated, changed, settings):
+    """Keep the transition in the window (the oldest gives way); every ``relearn_every``
+    transitions, if the basis has changed since the last relearning, relearn from the window."""
+    transitions, states, actions, rewards, next_states, ends, stale = arrays[2:]
+    p = settings[0]
+    if p.window == 0:
+        return 0
+    i = (transitions[0] - 1) % p.window  # update() has counted this transition
+    states[i], actions[i], rewards[i], next_states[i], ends[i] = s, a, reward, s_next, terminated
+    stale[0] = stale[0] or changed
+    if transitions[0] % p.relearn_every != 0 or not stale[0]:
+        return 0
+    stale[0] = False
+    return min(transitions[0], p.window)
+
+
+@njit(cache=True)
+def recall(arrays, k, count):
+    transitions, states, actions, rewards, next_states, ends = arrays[2:8]
+    i = (transitions[0] - count + k) % states.shape[0]
+    return states[i], actions[i], rewards[i], next_states[i], ends[i]
+
+
+@njit(cache=True)
+def relearn(arrays, w, k, count, phi_s, active_s, a, phi_next, active_next, n, reward,
+            terminated, settings):  # fmt: skip
+    """LSTD-Q afresh over the window: A and b of its transitions with today's features, for the
+    greedy policy of today's weights (one policy evaluation of offline LSPI), then solved."""
+    inverse, b = arrays[:2]
+    p = settings[0]
+    if k == 0:
+        for i in range(n):
+            b[i] = 0.0
+            for j in range(n):
+                inverse[i, j] = 0.0
+            inverse[i, i] = 1.0 / p.regularization
+    accumulate(
+        inverse, b, w, phi_s, active_s, a, phi_next, active_next, phi_s[0], False, n, reward,
+        terminated, p.gamma,
+    )  # fmt: skip
+    if k == count - 1:
+        solve(inverse, b, n, w)
 
 
 @njit(cache=True)
@@ -155,6 +233,11 @@ class OnlineLSPI(LinearAgent):
     regularization : float > 0, default 1.0
         delta of w = (A + delta I)^-1 b; keeps the system solvable before features are seen
         (0.001 left Fourier on Mountain Car stuck at about 1,800 steps per episode).
+    window : int in [0, 2^20], default 1000
+        Transitions remembered for relearning (0: never relearn, the statistics keep every
+        transition as its features were).
+    relearn_every : int >= 1, default 1000
+        Transitions between two relearnings; one happens only if existing features changed.
     max_features : int in [1, 16384], default 1024
         The most features the basis may have (the inverse takes 8 max_features^2 bytes: 2 GiB
         at the limit, and each step then costs about half a second).
@@ -162,14 +245,20 @@ class OnlineLSPI(LinearAgent):
 
     name = "online_lspi"
     title = "online LSPI"
-    kernels = LearnerKernels(begin, update, grow, exploration)
+    kernels = LearnerKernels(begin, update, grow, exploration, remember, recall, relearn)
     settings_fields = (
         ("epsilon", np.float64),
         ("epsilon_decay", np.float64),
         ("solve_every", np.int64),
         ("regularization", np.float64),
+        ("window", np.int64),
+        ("relearn_every", np.int64),
     )
-    array_names = ("inverse", "b", "transitions")
+    # The window: the latest transitions (scaled states), a ring indexed by the transition count.
+    array_names = (
+        "inverse", "b", "transitions", "window_states", "window_actions", "window_rewards",
+        "window_next_states", "window_terminated", "basis_changed",
+    )  # fmt: skip
 
     def __init__(
         self,
@@ -180,6 +269,8 @@ class OnlineLSPI(LinearAgent):
         epsilon_decay: float = 0.9999,
         solve_every: int = 20,
         regularization: float = 1.0,
+        window: int = 1000,
+        relearn_every: int = 1000,
         max_features: int = 1024,
         seed: int | None = None,
         path: str = "auto",
@@ -190,6 +281,8 @@ class OnlineLSPI(LinearAgent):
         self.regularization = check_in_range(
             "regularization", regularization, 0.0, np.inf, low_open=True, high_open=True
         )
+        self.window = check_int("window", window, 0, MAX_WINDOW)
+        self.relearn_every = check_int("relearn_every", relearn_every, 1)
         self.max_features = check_int("max_features", max_features, 1, MAX_LSPI_FEATURES)
         super().__init__(env, basis, gamma=gamma, seed=seed, path=path)
 
@@ -202,6 +295,8 @@ class OnlineLSPI(LinearAgent):
             "epsilon_decay": self.epsilon_decay,
             "solve_every": self.solve_every,
             "regularization": self.regularization,
+            "window": self.window,
+            "relearn_every": self.relearn_every,
         }
 
     def new_arrays(self, capacity: int) -> dict[str, np.ndarray]:
@@ -209,4 +304,21 @@ class OnlineLSPI(LinearAgent):
             "inverse": np.eye(capacity) / self.regularization,
             "b": np.zeros(capacity),
             "transitions": np.zeros(1, dtype=np.int64),
+            "window_states": np.zeros((self.window, self.basis.n_dims)),
+            "window_actions": np.zeros(self.window, dtype=np.int64),
+            "window_rewards": np.zeros(self.window),
+            "window_next_states": np.zeros((self.window, self.basis.n_dims)),
+            "window_terminated": np.zeros(self.window, dtype=np.bool_),
+            "basis_changed": np.zeros(1, dtype=np.bool_),
         }
+
+    def check_arrays(self, arrays: dict[str, np.ndarray]) -> None:
+        if arrays["transitions"][0] < 0:
+            raise ValueError(f"transitions={arrays['transitions'][0]} must be >= 0")
+        actions = arrays["window_actions"]
+        bad = (actions < 0) | (actions >= self.basis.n_actions)
+        if bad.any():
+            raise ValueError(
+                f"window_actions holds {actions[bad][0]}; actions are 0 to "
+                f"{self.basis.n_actions - 1}"
+            )

@@ -90,7 +90,10 @@ class Unit:
 
     @property
     def content(self) -> dict[str, Any]:
-        return {"experiment": self.experiment.to_dict(), "run": self.run}
+        # A run's seed does not depend on how many runs its experiment has, nor does anything
+        # else it does: an experiment given more runs keeps those it had.
+        experiment = {k: v for k, v in self.experiment.to_dict().items() if k != "runs"}
+        return {"experiment": experiment, "run": self.run}
 
     @property
     def id(self) -> str:

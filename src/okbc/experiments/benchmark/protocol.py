@@ -424,13 +424,11 @@ class Suite:
         return next(m for m in (*self.methods, self.check) if m is not None and m.key == key)
 
     def definition(self) -> dict[str, Any]:
-        """What a benchmark folder is for: its protocol and seeds (another is refused). Tasks
-        and methods may be added or changed: every unit is keyed by its content, so a folder
-        reuses the units it has and runs only the new ones."""
-        return {
-            "protocol": dataclasses.asdict(self.protocol),
-            "seeds": {"report": REPORT_SEED, "tuning": TUNING_SEED},
-        }
+        """What a benchmark folder is for: nothing beyond being one. Every unit is keyed by
+        its content (task, method, setting, seed, run) and sealed with the code that made it,
+        so one folder serves any suite and protocol: each reuses the units they share (20
+        report runs are the first 20 of 50) and runs the rest."""
+        return {}
 
 
 def experiment(

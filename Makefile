@@ -30,7 +30,9 @@ reproduce: $(VENV)/.installed-test
 results: $(VENV)/.installed-test
 	$(BIN)/okbc reproduce --full --out results/full --report docs/results
 
-# The full benchmark behind docs/results/BENCHMARK.md: about 40 minutes on 2 cores.
+# The full benchmark behind docs/results/BENCHMARK.md: its first edition (20 report and 5 tuning
+# runs) took about 40 minutes on 2 cores; the second (50 report, 10 tuning, 20 confirmation
+# runs) should take about 2.4 times as long, and resumes the units an earlier run finished.
 benchmark: $(VENV)/.installed-test
 	$(BIN)/okbc benchmark --full --out results/benchmark-full --report docs/results
 

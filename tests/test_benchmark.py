@@ -19,7 +19,7 @@ from okbc.experiments.benchmark import Method, Protocol, Suite, Task
 from okbc.experiments.config import Experiment
 from okbc.experiments.statistics import conservative_bound, holm, interval_text
 
-TINY = Protocol("test", tuning_runs=2, report_runs=3, max_episodes=None)
+TINY = Protocol("test", tuning_runs=2, report_runs=3, confirmation_runs=2, max_episodes=None)
 TASKS = (
     Task("mountain_car", "mountain_car", "rlglue", 4, {"max_steps": 2000}, "tiny Mountain Car"),
     Task("cartpole_rlglue_reward", "cartpole", "rlglue", 4, {"max_steps": 300}, "tiny Cart-Pole"),
@@ -167,11 +167,98 @@ def test_a_rows_command_reruns_its_numbers_with_okbc_run(tiny, tmp_path):
     assert np.mean(per_run) == row["auc_mean"]
 
 
-def test_the_external_check_is_reported(tiny):
+def test_the_external_check_is_reported_in_both_blocks(tiny):
     _, out = tiny
     check = report(out)["sutton_barto_check"]
-    assert check["method"] == "tiles" and check["n_runs"] == TINY.report_runs
-    assert check["episodes"] == 4 and check["ci"][0] <= check["mean"] <= check["ci"][1]
+    assert check["method"] == "tiles"
+    for block, runs in (("report", TINY.report_runs), ("confirmation", TINY.confirmation_runs)):
+        numbers = check[block]
+        assert numbers["n_runs"] == runs and numbers["episodes"] == 4
+        assert numbers["ci"][0] <= numbers["mean"] <= numbers["ci"][1]
+    assert check["report"]["mean"] != check["confirmation"]["mean"]  # other seeds
+
+
+def test_each_row_is_tested_again_on_the_confirmation_block(tiny):
+    _, out = tiny
+    rows = report(out)["rows"]
+    for task in TASKS:
+        ranked = [r for r in rows if r["task"] == task.key]
+        better = any(r["confirmation"]["verdict"] == "better" for r in ranked)
+        for row in ranked:
+            c = row["confirmation"]
+            assert c["n_runs"] == TINY.confirmation_runs
+            assert c["auc_ci"][0] <= c["auc_mean"] <= c["auc_ci"][1]
+            assert c["auc_mean"] != row["auc_mean"]  # other seeds
+            said = "best" if row["rank"] == 1 else "tied" if row["tied_with_best"] else "worse"
+            assert (c["verdict"] == "best") == (row["rank"] == 1)
+            assert c["agrees"] == (not better if said == "best" else c["verdict"] == said)
+            assert 0.0 <= row["collapsed"] <= 1.0 and 0.0 <= c["collapsed"] <= 1.0
+    seeds = {
+        block: {bench.experiment(TASKS[0], METHODS[0], {}, runs, seed, TINY).run_seed(r)
+                for r in range(runs)}
+        for block, runs, seed in (
+            ("tuning", 10, bench.TUNING_SEED), ("report", 50, bench.REPORT_SEED),
+            ("confirmation", 20, bench.CONFIRMATION_SEED),
+        )
+    }  # fmt: skip
+    assert not seeds["confirmation"] & (seeds["report"] | seeds["tuning"])
+
+
+class Runs:
+    """A stand-in for Results: only what the verdicts read."""
+
+    def __init__(self, values):
+        self.values = np.asarray(values, dtype=float)
+
+    def per_run_mean(self):
+        return self.values
+
+
+def test_verdicts_against_the_best_see_worse_tied_and_better():
+    task = TASKS[0]  # fewer steps is better
+    rng = np.random.default_rng(0)
+    best = Runs(100 + rng.normal(0, 1, 30))
+    verdicts = bench.versus_best(
+        task, [best, Runs(130 + rng.normal(0, 1, 30)), Runs(100 + rng.normal(0, 1, 30)),
+               Runs(70 + rng.normal(0, 1, 30))]
+    )  # fmt: skip
+    assert [v for v, _ in verdicts] == ["best", "worse", "tied", "better"]
+    assert verdicts[1][1]["difference"] == pytest.approx(30, abs=1)  # this one minus the best
+    longer = TASKS[1]
+    assert [v for v, _ in bench.versus_best(longer, [best, Runs(best.values - 30)])][1] == "worse"
+
+
+def test_a_collapsed_run_is_one_beyond_three_times_the_best_mean():
+    shorter, longer = TASKS
+    assert bench.collapse_threshold(shorter, 100.0) == 300.0
+    assert bench.collapse_threshold(longer, 900.0) == 300.0
+    runs = Runs([100, 250, 301, 5000])
+    assert bench.collapsed_fraction(runs, shorter, 300.0) == 0.5
+    assert bench.collapsed_fraction(runs, longer, 300.0) == 0.5  # 100 and 250 fell short
+
+
+def test_one_answer_across_tasks_normalises_each_task_and_aggregates_with_rliable(tiny):
+    _, out = tiny
+    data = report(out)
+    rows = data["rows"]
+    aggregate, pairs = data["aggregate"], data["probability_of_improvement"]
+    assert set(aggregate) == {m.key for m in METHODS}  # every method ran on both tasks
+    for method, numbers in aggregate.items():
+        # the mean of normalised per-run scores is the mean over tasks of the normalised mean
+        expected = []
+        for task in TASKS:
+            means = {r["method"]: r["auc_mean"] for r in rows if r["task"] == task.key}
+            best, worst = (max, min) if task.higher_is_better else (min, max)
+            b, w = best(means.values()), worst(means.values())
+            expected.append((means[method] - w) / (b - w))
+        assert numbers["mean"] == pytest.approx(np.mean(expected))
+        assert numbers["mean_ci"][0] <= numbers["mean"] <= numbers["mean_ci"][1]
+        assert numbers["iqm_ci"][0] <= numbers["iqm"] <= numbers["iqm_ci"][1]
+        for other, (p, (low, high)) in pairs[method].items():
+            assert low <= p <= high and p + pairs[other][method][0] == pytest.approx(1.0)
+    for name in ("aggregate", "profiles", "improvement"):
+        assert (out / "report" / "figures" / f"benchmark_{name}.png").exists()
+    assert "## One answer across tasks (rliable)" in (out / "report" / "BENCHMARK.md").read_text()
 
 
 def test_running_again_resumes_and_another_protocol_reuses_the_units_it_shares(tiny):
@@ -277,3 +364,15 @@ def test_online_bases_are_side_by_side_each_with_its_best_learner(tiny):
             assert best["features_at_end"] > 0
     # okbc's state clustering is compared with its rivals, never the local Gaussians row
     assert {c["method"] for c in data["new_basis"]["comparisons"]} == {"sc"}
+
+
+def test_a_method_developed_beyond_its_grid_says_so_in_its_row(tiny):
+    _, out = tiny
+    text = (out / "report" / "BENCHMARK.md").read_text()
+    for row in report(out)["rows"]:
+        developed = row["family"] in ("state_clustering", "ifdd", "local_gaussians")
+        assert (row["development"] is not None) == developed
+        line = next(
+            x for x in text.splitlines() if x.startswith(f"| {row['rank']} | {row['title']} |")
+        )
+        assert ("developed beyond the grid" in line) == developed

@@ -254,3 +254,69 @@ def ranking(rows_by_task: dict[str, list[dict]], titles: dict[str, str], base: P
         ax.grid(alpha=0.3, axis="x")
     fig.suptitle("Benchmark ranking: blue = tied with the best (Holm-adjusted), grey = worse")
     return save(fig, base)
+
+
+def aggregate_intervals(numbers: dict, labels: dict[str, str], base: Path) -> list[Path]:
+    """rliable's aggregates: each method's IQM and mean of normalised scores with their
+    stratified bootstrap 95% intervals, best IQM first. ``numbers``: as
+    :func:`okbc.experiments.benchmark.aggregate.aggregate` returns."""
+    ranked = sorted(numbers["methods"], key=lambda m: -numbers["methods"][m]["iqm"])
+    y = np.arange(len(ranked))[::-1]
+    fig = Figure(figsize=(10, 0.3 * len(ranked) + 1.4), layout="constrained")
+    axes = fig.subplots(1, 2, sharey=True)
+    for ax, key, name in zip(axes, ("iqm", "mean"), ("IQM", "mean"), strict=True):
+        values = np.array([numbers["methods"][m][key] for m in ranked])
+        ci = np.array([numbers["methods"][m][f"{key}_ci"] for m in ranked])
+        ax.hlines(y, ci[:, 0], ci[:, 1], colors="#1f77b4", lw=3, alpha=0.6)
+        ax.scatter(values, y, c="k", zorder=3, s=12)
+        ax.set_xlabel(f"{name} of normalised AUC (95% stratified bootstrap interval)")
+        ax.grid(alpha=0.3, axis="x")
+    axes[0].set_yticks(y, [labels[m] for m in ranked], fontsize=7)
+    fig.suptitle("Across tasks: 1 = the task's best method's mean, 0 = its worst's")
+    return save(fig, base)
+
+
+def performance_profiles(numbers: dict, labels: dict[str, str], base: Path) -> list[Path]:
+    """rliable's performance profiles: the fraction of runs (over tasks) whose normalised score
+    is above tau, with 95% bands; the five best IQMs in colour, the rest grey."""
+    profiles = numbers["performance_profiles"]
+    taus = np.array(profiles["taus"])
+    ranked = sorted(numbers["methods"], key=lambda m: -numbers["methods"][m]["iqm"])
+    fig = Figure(figsize=(7.5, 4.5), layout="constrained")
+    ax = fig.subplots()
+    for i, m in enumerate(reversed(ranked)):
+        top = len(ranked) - 1 - i < 5
+        colour = f"C{len(ranked) - 1 - i}" if top else "#b0b0b0"
+        fraction, band = np.array(profiles[m]["fraction"]), np.array(profiles[m]["ci"])
+        ax.plot(taus, fraction, color=colour, lw=1.8 if top else 0.8,
+                label=labels[m] if top else None)  # fmt: skip
+        if top:
+            ax.fill_between(taus, band[0], band[1], color=colour, alpha=0.15, lw=0)
+    ax.set_xlabel("normalised score τ")
+    ax.set_ylabel("fraction of runs with score > τ")
+    ax.grid(alpha=0.3)
+    handles, names = ax.get_legend_handles_labels()
+    ax.legend(handles[::-1], names[::-1], fontsize=7)  # the best first
+    ax.set_title("Performance profiles (the five best IQMs in colour)")
+    return save(fig, base)
+
+
+def improvement_matrix(numbers: dict, labels: dict[str, str], base: Path) -> list[Path]:
+    """rliable's probability of improvement: cell (row a, column b) is P(a run of a scores
+    above a run of b), averaged over tasks; methods in IQM order."""
+    ranked = sorted(numbers["methods"], key=lambda m: -numbers["methods"][m]["iqm"])
+    pairs = numbers["probability_of_improvement"]
+    matrix = np.array([[np.nan if a == b else pairs[a][b][0] for b in ranked] for a in ranked])
+    size = 0.42 * len(ranked) + 2.5
+    fig = Figure(figsize=(size + 1.5, size), layout="constrained")
+    ax = fig.subplots()
+    image = ax.imshow(matrix, cmap="RdBu", vmin=0.0, vmax=1.0)
+    names = [labels[m] for m in ranked]
+    ax.set_xticks(range(len(ranked)), names, rotation=90, fontsize=6)
+    ax.set_yticks(range(len(ranked)), names, fontsize=6)
+    for i, j in np.ndindex(matrix.shape):
+        if i != j:
+            ax.text(j, i, f"{matrix[i, j]:.2f}", ha="center", va="center", fontsize=4.5)
+    fig.colorbar(image, ax=ax, label="P(row improves on column)")
+    ax.set_title("Probability of improvement")
+    return save(fig, base)

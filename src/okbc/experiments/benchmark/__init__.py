@@ -15,21 +15,25 @@ the others'.
 or LSPI's regularisation, times two of the basis's main knob), ``tuning_runs`` runs each on
 tuning seeds that are never reported; the setting chosen by the bound of its tuning mean's 95%
 interval on the bad side (:func:`okbc.experiments.statistics.conservative_bound`); the chosen
-setting run ``report_runs`` times on the report seeds. Scores are per-run means of steps per
-episode, over all episodes (the area under the learning curve) and the last 10, with a
-diverged run's missing episodes at the task's step cap (0 on Cart-Pole); intervals, tests and
-the tuning criterion are :mod:`okbc.experiments.statistics`, as in ``okbc reproduce``.
+setting run ``report_runs`` times on the report seeds, then ``confirmation_runs`` times on
+confirmation seeds, where every verdict is tested again (a finding is one both blocks give).
+Scores are per-run means of steps per episode, over all episodes (the area under the learning
+curve) and the last 10, with a diverged run's missing episodes at the task's step cap (0 on
+Cart-Pole); intervals, tests and the tuning criterion are :mod:`okbc.experiments.statistics`,
+as in ``okbc reproduce``; the aggregates across tasks are rliable's.
 
 Every run is a unit of the sweep machinery (:func:`okbc.experiments.sweep.run_units`): saved as
 it finishes under ``OUT/units``, resumed by running the same command again, local or on Dask.
 
 One module per phase: :mod:`~okbc.experiments.benchmark.protocol` (what runs: tasks, methods,
 grids, seeds), :mod:`~okbc.experiments.benchmark.run` (tuning, choice, report runs),
-:mod:`~okbc.experiments.benchmark.rows` (the numbers and verdicts) and
+:mod:`~okbc.experiments.benchmark.rows` (the numbers and verdicts, per block),
+:mod:`~okbc.experiments.benchmark.aggregate` (one answer across tasks, by rliable) and
 :mod:`~okbc.experiments.benchmark.report` (BENCHMARK.md, BENCHMARK.json, figures).
 """
 
 from okbc.experiments.benchmark.protocol import (
+    CONFIRMATION_SEED,
     FULL,
     GRIDS,
     LOCAL_GAUSSIANS,
@@ -48,10 +52,17 @@ from okbc.experiments.benchmark.protocol import (
     experiment,
 )
 from okbc.experiments.benchmark.report import new_basis_section, setting_text
-from okbc.experiments.benchmark.rows import GOAL_TASKS, grid_edges
+from okbc.experiments.benchmark.rows import (
+    GOAL_TASKS,
+    collapse_threshold,
+    collapsed_fraction,
+    grid_edges,
+    versus_best,
+)
 from okbc.experiments.benchmark.run import benchmark, results_of
 
 __all__ = [
+    "CONFIRMATION_SEED",
     "FULL",
     "GOAL_TASKS",
     "GRIDS",
@@ -69,9 +80,12 @@ __all__ = [
     "Suite",
     "Task",
     "benchmark",
+    "collapse_threshold",
+    "collapsed_fraction",
     "experiment",
     "grid_edges",
     "new_basis_section",
     "results_of",
     "setting_text",
+    "versus_best",
 ]

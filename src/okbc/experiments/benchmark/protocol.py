@@ -20,6 +20,15 @@ REPORT_SEED = 0
 TUNING_SEED = 1000  # spawns seeds disjoint from the report seeds'
 
 
+# The confirmation block: each chosen setting again, on seeds disjoint from both.
+CONFIRMATION_SEED = 2000
+
+
+# A run collapsed when its AUC is this many times the task's best mean (a third of it where
+# longer is better): the tail a mean and its interval hide.
+COLLAPSE_FACTOR = 3.0
+
+
 CRITERION = "best bound of the tuning mean's bootstrap 95% interval on the bad side"
 
 
@@ -28,6 +37,7 @@ class Protocol:
     name: str
     tuning_runs: int
     report_runs: int
+    confirmation_runs: int = 0  # 0: no confirmation block
     max_episodes: int | None = None  # None: each task's own
     settings_per_method: int | None = None  # None: the whole grid; else evenly spaced ones
 
@@ -40,11 +50,16 @@ class Protocol:
         return [grid[i] for i in picks]
 
 
-FULL = Protocol("full", tuning_runs=5, report_runs=20)
+# Twenty report runs and five tuning runs were too few for tasks whose runs collapse now and
+# then: four of the first edition's findings did not hold on fresh seeds.
+FULL = Protocol("full", tuning_runs=10, report_runs=50, confirmation_runs=20)
 
 
 # The short check: every task and method, 2 settings each, a few runs of at most 20 episodes.
-SHORT = Protocol("short", tuning_runs=2, report_runs=3, max_episodes=20, settings_per_method=2)
+SHORT = Protocol(
+    "short", tuning_runs=2, report_runs=3, confirmation_runs=2, max_episodes=20,
+    settings_per_method=2,
+)  # fmt: skip
 
 
 @dataclasses.dataclass(frozen=True)
@@ -67,6 +82,11 @@ class Task:
 HASHED_TILES = {"tile_coding": {"memory_size": 4096}}
 
 
+# Sutton & Barto's tile coder scales position by 0.5 - (-1.2) (the goal's, not the bound's
+# 0.6) and velocity by 0.07 - (-0.07): okbc's tiles over the env's bounds are 0.1 wider.
+SUTTON_BARTO_BOUNDS = {"tile_coding": {"state_bounds": [[-1.2, 0.5], [-0.07, 0.07]]}}
+
+
 # Cart-Pole's episodes stop at 1,000 steps: a balanced pole counts as 1,000, and a run that
 # balances from its tenth episode costs 100,000 steps, not a million.
 CARTPOLE_CAP = 1000
@@ -83,6 +103,7 @@ TASKS = (
         50,
         {"time_limit": 10_000},
         "Mountain Car, Sutton & Barto's protocol (Gymnasium, random start, no 200-step limit)",
+        SUTTON_BARTO_BOUNDS,
     ),
     Task("acrobot", "acrobot", "rlglue", 60, {}, "Acrobot (RL-Glue)", HASHED_TILES),
     Task(
@@ -360,10 +381,21 @@ NEW_BASIS = "state_clustering"
 DEVELOPMENT = (
     "iFDD+'s grid (its two thresholds and 10 bins) and adaptive tile coding's two patience "
     "values were chosen from 214 and 54 development runs with true online SARSA(λ) on seeds "
-    "7000-7002, the local Gaussians' two resolutions from 24, and state clustering's design "
-    "from about 500 tuning-seed runs (ONLINE_BASIS.md), against the 200 of each method's grid; "
-    "the verdicts here count only the grid's runs"
+    "7000-7002, the local Gaussians' two resolutions from 24, state clustering's design "
+    "from about 500 tuning-seed runs (ONLINE_BASIS.md), and online LSPI's relearning window "
+    "(its default, used by every online LSPI row) from about 400 runs with kernel clustering "
+    "and 40 with the other online bases on Mountain Car (RL-Glue), on agent seeds 0-15 and "
+    "7000-7006, against the grid's runs per method; the verdicts here count only the grid's "
+    "runs"
 )
+# Per method key, else per family: what its row says of that development.
+DEVELOPED = {
+    "state_clustering": "its design: about 500 tuning-seed runs",
+    "ifdd": "its grid: 214 runs",
+    "adaptive_tiles": "its grid: 54 runs",
+    "local_gaussians": "its grid: 24 runs",
+    "kc_lspi": "LSPI's relearning: about 400 runs",
+}
 
 
 NOT_RUN = (

@@ -13,8 +13,11 @@ import okbc
 from okbc import figures
 from okbc._io import atomic_write_text
 from okbc.agents import LEARNERS
+from okbc.experiments.benchmark.aggregate import AGGREGATE_TASKS, aggregate
 from okbc.experiments.benchmark.protocol import (
     CARTPOLE_CAP,
+    COLLAPSE_FACTOR,
+    CONFIRMATION_SEED,
     DEVELOPMENT,
     FULL,
     NOT_RUN,
@@ -37,6 +40,7 @@ from okbc.experiments.statistics import (
 )
 
 TOP_CURVES = 4  # methods per task in the learning-curve figure
+BLOCKS = ("report", "confirmation")
 
 
 def setting_text(setting: dict) -> str:
@@ -52,32 +56,47 @@ def setting_text(setting: dict) -> str:
 
 def _table(task: Task, rows: list[dict]) -> list[str]:
     better = "higher" if task.higher_is_better else "lower"
+    confirmed = "confirmation" in rows[0]
     lines = [
         f"### {task.title}\n",
-        f"{rows[0]['experiment']['episodes']} episodes, {rows[0]['n_runs']} report runs; mean "
-        f"steps per episode ({better} is better). Tied: not shown worse than the best. "
-        "(edge: a setting chosen at an end of its grid, beyond which the best may lie.)\n",
-        "| rank | method | all episodes (AUC) | last 10 | diverged | vs best: difference "
-        "[95% CI], Holm p | tied with best | steps/s | chosen |",
-        "|---|---|---|---|---|---|---|---|---|",
+        f"{rows[0]['experiment']['episodes']} episodes, {rows[0]['n_runs']} report runs"
+        + (f", {rows[0]['confirmation']['n_runs']} confirmation runs" if confirmed else "")
+        + f"; mean steps per episode ({better} is better). Tied: not shown worse than the "
+        "best. Collapsed: runs whose AUC is beyond "
+        f"{COLLAPSE_FACTOR:g}× the best's mean. (edge: a setting chosen at an end of its grid, "
+        "beyond which the best may lie.)\n",
+        "| rank | method | all episodes (AUC) | last 10 | diverged | collapsed | vs best: "
+        "difference [95% CI], Holm p | tied with best |"
+        + (" confirmation AUC | confirmation: vs the best, Holm p |" if confirmed else "")
+        + " steps/s | chosen |",
+        "|---|---|---|---|---|---|---|---|" + ("---|---|" if confirmed else "") + "---|---|",
     ]
     for r in rows:
-        vs = r["vs_best"]
-        versus = (
-            "—"
-            if vs is None
-            else f"{vs['difference']:+,.0f} [{vs['ci'][0]:+,.0f}, {vs['ci'][1]:+,.0f}], "
-            f"{vs['p_holm']:.2g}"
-        )
+        tied = "yes" if r["tied_with_best"] else "no"
+        confirmation = ""
+        if confirmed:
+            c = r["confirmation"]
+            verdict = _versus_text(c["vs_best"]) + f" ({c['verdict']})"
+            tied += "" if c["agrees"] else " (not confirmed)"
+            confirmation = f" {interval_text(c['auc_mean'], c['auc_ci'])} | {verdict} |"
         lines.append(
             f"| {r['rank']} | {r['title']} | {interval_text(r['auc_mean'], r['auc_ci'])} | "
             f"{interval_text(r['final_mean'], r['final_ci'])} | {r['n_diverged']}/{r['n_runs']} | "
-            f"{versus} | {'yes' if r['tied_with_best'] else 'no'} | "
+            f"{r['collapsed']:.0%} | {_versus_text(r['vs_best'])} | {tied} |{confirmation} "
             f"{r['steps_per_second']:,.0f} | {setting_text(r['chosen'])}"
             + "".join(f" (edge: {k})" for k in r["on_grid_edge"])
+            + (f" (developed beyond the grid: {r['development']})" if r["development"] else "")
             + " |"
         )
     return [*lines, ""]
+
+
+def _versus_text(vs: dict | None) -> str:
+    if vs is None:
+        return "—"
+    return (
+        f"{vs['difference']:+,.0f} [{vs['ci'][0]:+,.0f}, {vs['ci'][1]:+,.0f}], {vs['p_holm']:.2g}"
+    )
 
 
 def online_bases_section(suite: Suite, rows_by_task: dict[str, list[dict]]) -> list[str]:
@@ -142,61 +161,135 @@ def new_basis_section(suite: Suite, verdicts: dict) -> list[str]:
     if not verdicts["comparisons"]:
         return []
     titles = {t.key: t.title for t in suite.tasks}
+    confirmed = "confirmation" in verdicts["comparisons"][0]
     lines = [
         "## Where okbc's state clustering stands\n",
         "Its best method per task against the best Fourier and the best tile coding method "
-        f"(AUC, report seeds; {TEST_NAME}, Holm over these {len(verdicts['comparisons'])} "
-        "comparisons). *Beats it* needs the difference's interval to exclude 0, the "
-        "adjusted p < 0.05, and the two methods' own intervals apart.\n",
+        f"(AUC; {TEST_NAME}, Holm over these {len(verdicts['comparisons'])} comparisons in "
+        "each block). *Beats it* needs the difference's interval to exclude 0, the adjusted "
+        "p < 0.05, and the two methods' own intervals apart"
+        + (
+            "; a verdict is a finding only where the confirmation block gives the same one."
+            if confirmed
+            else "."
+        )
+        + "\n",
         "| task | state clustering | rival | rival's AUC | difference [95% CI] | Holm p "
-        "| verdict |",
-        "|---|---|---|---|---|---|---|",
+        "| verdict |"
+        + (" confirmation: difference, Holm p, verdict | finding |" if confirmed else ""),
+        "|---|---|---|---|---|---|---|" + ("---|---|" if confirmed else ""),
     ]
     for r in verdicts["comparisons"]:
-        low, high = r["difference_ci"]
-        lines.append(
+        line = (
             f"| {titles[r['task']]} | {interval_text(r['auc'][0], r['auc'][1:])} | "
             f"{suite.method(r['rival']).title} | "
             f"{interval_text(r['rival_auc'][0], r['rival_auc'][1:])} | "
-            f"{r['difference']:+,.0f} [{low:+,.0f}, {high:+,.0f}] | {r['p_holm']:.2g} | "
-            f"{r['verdict']} |"
+            f"{_difference_text(r)} | {r['p_holm']:.2g} | {r['verdict']} |"
         )
+        if confirmed:
+            c = r["confirmation"]
+            finding = r["verdict"] if r["agrees"] else "none: the blocks disagree"
+            line += f" {_difference_text(c)}, {c['p_holm']:.2g}, {c['verdict']} | {finding} |"
+        lines.append(line)
     for sb in verdicts["sutton_barto"]:
-        where = "below it" if sb["below_published"] else "not below it"
         title = suite.method(sb["method"]).title
         lines.append(
-            f"\n{title[0].upper() + title[1:]}, on Sutton & Barto's protocol: mean over the "
-            f"first {sb['episodes']} episodes {interval_text(sb['mean'], sb['ci'])}, against "
-            f"their Fig. 12.10's best of about {sb['published']:.0f}: {where} (the interval's "
-            "upper end decides)."
+            f"\n{title[0].upper() + title[1:]}, on Sutton & Barto's protocol, mean over the first "
+            f"{sb['report']['episodes']} episodes against their Fig. 12.10's best of about "
+            f"{sb['report']['published']:.0f} (the interval's upper end decides): "
+            + "; ".join(
+                f"{block} block {interval_text(sb[block]['mean'], sb[block]['ci'])}, "
+                + ("below it" if sb[block]["below_published"] else "not below it")
+                for block in BLOCKS
+                if block in sb
+            )
+            + "."
         )
     return [*lines, ""]
+
+
+def _difference_text(r: dict) -> str:
+    low, high = r["difference_ci"]
+    return f"{r['difference']:+,.0f} [{low:+,.0f}, {high:+,.0f}]"
 
 
 def _sutton_barto_section(record: dict | None) -> list[str]:
     if record is None:
         return []
-    where = (
-        "inside our interval"
-        if record["published_within_ci"]
-        else f"outside our interval ({record['relative_difference']:+.1%} from it)"
-    )
+    parts = []
+    for block in BLOCKS:
+        if block not in record:
+            continue
+        b = record[block]
+        where = (
+            "inside the interval"
+            if b["published_within_ci"]
+            else f"outside the interval (our mean {b['relative_difference']:+.1%} from theirs)"
+        )
+        parts.append(
+            f"{block} block: {interval_text(b['mean'], b['ci'])} over {b['n_runs']} runs "
+            f"(diverged {b['n_diverged']}), {where}"
+        )
+    first = record["report"]
     return [
         "## External check: Sutton & Barto's Fig. 12.10\n",
-        f"{record['method']}, on Sutton & Barto's protocol: mean steps per episode over the "
-        f"first {record['episodes']} episodes {interval_text(record['mean'], record['ci'])} over "
-        f"{record['n_runs']} runs (diverged {record['n_diverged']}/{record['n_runs']}); "
-        f"Sutton & Barto report about {record['published']:.0f} (read from their figure, 100 "
-        f"runs): {where}.\n",
+        f"{record['method']}, on Sutton & Barto's protocol (tiles over their position range "
+        "[-1.2, 0.5] and velocity range [-0.07, 0.07]): mean steps per episode over the first "
+        f"{first['episodes']} episodes, against their about {first['published']:.0f} (read "
+        f"from their figure, 100 runs). " + "; ".join(parts) + ".\n",
     ]
 
 
+def aggregate_section(numbers: dict | None, suite: Suite) -> list[str]:
+    if numbers is None:
+        return []
+    titles = {t.key: t.title for t in suite.tasks}
+    ranked = sorted(numbers["methods"].items(), key=lambda kv: -kv[1]["iqm"])
+    lines = [
+        "## One answer across tasks (rliable)\n",
+        f"The methods that ran on every one of {', '.join(titles[t] for t in numbers['tasks'])} "
+        f"(report runs). Normalised score: {numbers['normalisation']}. IQM (the mean of the "
+        "middle half of all runs' scores) and mean over runs and tasks with stratified "
+        f"bootstrap 95% intervals ({numbers['reps']:,} resamples), computed by rliable "
+        "(Agarwal et al., NeurIPS 2021); higher is better. P(improves on the next): the "
+        "probability that a run of the method scores above a run of the one below it, averaged "
+        f"over tasks ({numbers['improvement_reps']} resamples for its interval; every pair is "
+        "in BENCHMARK.json).\n",
+        "![aggregate](figures/benchmark_aggregate.png)\n",
+        "![performance profiles](figures/benchmark_profiles.png)\n",
+        "![probability of improvement](figures/benchmark_improvement.png)\n",
+        "| rank | method | IQM [95% CI] | mean [95% CI] | P(improves on the next) [95% CI] |",
+        "|---|---|---|---|---|",
+    ]
+    for rank, (method, m) in enumerate(ranked, 1):
+        after = ranked[rank][0] if rank < len(ranked) else None
+        improvement = "—"
+        if after is not None:
+            p, (low, high) = numbers["probability_of_improvement"][method][after]
+            improvement = f"{p:.2f} [{low:.2f}, {high:.2f}]"
+        lines.append(
+            f"| {rank} | {suite.method(method).title} | {m['iqm']:.2f} [{m['iqm_ci'][0]:.2f}, "
+            f"{m['iqm_ci'][1]:.2f}] | {m['mean']:.2f} [{m['mean_ci'][0]:.2f}, "
+            f"{m['mean_ci'][1]:.2f}] | {improvement} |"
+        )
+    return [*lines, ""]
+
+
 def write_report(
-    report_dir: Path, suite: Suite, results: dict, chosen: dict, seconds: float
+    report_dir: Path,
+    suite: Suite,
+    blocks: dict,
+    chosen: dict,
+    seconds: float,
+    learning_seconds: dict[str, float],
 ) -> Path:
+    """``blocks``: the report block's results and the confirmation block's, by (task, method);
+    ``seconds``: this invocation's wall time; ``learning_seconds``: each phase's units'
+    learning time, summed over units (whenever they ran)."""
     report_dir.mkdir(parents=True, exist_ok=True)
     protocol = suite.protocol
-    rows_by_task = {t.key: task_rows(t, results, chosen, suite) for t in suite.tasks}
+    results = blocks["report"]
+    rows_by_task = {t.key: task_rows(t, blocks, chosen, suite) for t in suite.tasks}
     titles = {t.key: t.title for t in suite.tasks}
     fig_dir = report_dir / "figures"
     figures.ranking(rows_by_task, titles, fig_dir / "benchmark_ranking")
@@ -207,27 +300,45 @@ def write_report(
         window=5,
         title=f"The {TOP_CURVES} best methods per task (report seeds)",
     )
-    check = sutton_barto_record(suite, results)
-    minutes = sum(r.wall_seconds for r in results.values()) / 60
+    numbers = across_tasks(suite, results)
+    if numbers is not None:
+        labels = {m: suite.method(m).title for m in numbers["methods"]}
+        figures.aggregate_intervals(numbers, labels, fig_dir / "benchmark_aggregate")
+        figures.performance_profiles(numbers, labels, fig_dir / "benchmark_profiles")
+        figures.improvement_matrix(numbers, labels, fig_dir / "benchmark_improvement")
+    check = sutton_barto_record(suite, blocks)
+    spent = ", ".join(f"{phase} {s / 60:,.0f}" for phase, s in learning_seconds.items())
     short = (
         [
             f"**This is the short benchmark** ({suite.budget} settings per method, "
-            f"{protocol.tuning_runs} tuning runs each, {protocol.report_runs} report runs, at "
-            f"most {protocol.max_episodes} episodes): it "
-            "checks that everything runs; its rankings are not evidence. `okbc benchmark "
-            "--full` is the study.\n"
+            f"{protocol.tuning_runs} tuning runs each, {protocol.report_runs} report runs, "
+            f"{protocol.confirmation_runs} confirmation runs"
+            + (f", at most {protocol.max_episodes} episodes" if protocol.max_episodes else "")
+            + "): it checks that everything runs; its rankings are not evidence. `okbc "
+            "benchmark --full` is the study.\n"
         ]
         if protocol != FULL
+        else []
+    )
+    confirmation = (
+        [
+            f"- **Confirmation**: the same chosen settings, {protocol.confirmation_runs} runs on "
+            f"seeds spawned from seed {CONFIRMATION_SEED}, after the report block. Each row's "
+            "verdict against the best (tied or worse) is tested again on them, against the same "
+            "best method; a verdict is a finding only where the two blocks agree, and the "
+            "tables mark those that do not (*not confirmed*).",
+        ]
+        if protocol.confirmation_runs
         else []
     )
     lines = [
         "# okbc benchmark: every basis × learner, tuned alike\n",
         f"Written by `okbc benchmark{' --full' if protocol == FULL else ''}` on "
         f"{datetime.now(UTC):%Y-%m-%d %H:%M} UTC: okbc {okbc.__version__}, revision "
-        f"`{source_revision()}`, Python {platform.python_version()}, {os.cpu_count()} cores; "
-        f"this invocation {seconds / 60:.1f} minutes (units finished earlier are kept); "
-        f"report runs' learning time {minutes:.0f} minutes. Machine-readable: "
-        "`BENCHMARK.json`.\n",
+        f"`{source_revision()}`, Python {platform.python_version()}, {os.cpu_count()} cores. "
+        f"Learning time, summed over units (minutes): {spent}; this invocation took "
+        f"{seconds / 60:.1f} minutes of wall time (units that an earlier invocation finished "
+        "are kept, not run again). Machine-readable: `BENCHMARK.json`.\n",
         *short,
         "## Protocol\n",
         f"- **The same budget for every method**: {suite.budget} settings (step sizes α, or "
@@ -239,13 +350,18 @@ def write_report(
         "settings on the edge of stability.",
         f"- **Report**: the chosen setting, {protocol.report_runs} runs on seeds spawned from "
         f"seed {REPORT_SEED}. A diverged run counts as failed: its missing episodes at the "
-        "task's step cap (0 steps on Cart-Pole, where longer is better).",
+        "task's step cap (0 steps on Cart-Pole, where longer is better). *Collapsed*: the "
+        f"fraction of runs whose AUC is beyond {COLLAPSE_FACTOR:g}× the task's best mean (a "
+        "third of it on Cart-Pole), the tail a mean hides.",
+        *confirmation,
         f"- **Statistics**: {TEST_NAME}. Each method against the task's best; p-values "
         "Holm-adjusted over that family. A method is *tied with the best* unless the interval "
         "excludes 0 and the adjusted p < 0.05.",
         "- **Shared settings**: γ = 1, λ = 0.9 (every SARSA), greedy actions unless stated "
         "(online LSPI: ε = 0.1 decaying by 0.9999 per step), new weights 0 on fixed bases. "
-        "Tile coding: 8 tilings; Acrobot and Cart-Pole hash them into 4,096 features. "
+        "Tile coding: 8 tilings; Acrobot and Cart-Pole hash them into 4,096 features; on "
+        "Sutton & Barto's protocol they span their position range [-1.2, 0.5] (to the goal, "
+        "not the bound 0.6) and velocity [-0.07, 0.07]. "
         f"Cart-Pole episodes stop at {CARTPOLE_CAP:,} steps; the other tasks at 10,000.",
         "- **Grids** (every combination): "
         + "; ".join(f"{m.title}: {setting_text(m.grid)}" for m in suite.methods)
@@ -258,8 +374,9 @@ def write_report(
     ]
     for task in suite.tasks:
         lines += _table(task, rows_by_task[task.key])
-    verdicts = new_basis_verdicts(suite, results, rows_by_task)
+    verdicts = new_basis_verdicts(suite, blocks, rows_by_task)
     lines += [
+        *aggregate_section(numbers, suite),
         *online_bases_section(suite, rows_by_task),
         *new_basis_section(suite, verdicts),
         "## Where kernel clustering stands\n",
@@ -272,13 +389,31 @@ def write_report(
         "okbc_version": okbc.__version__,
         "source_revision": source_revision(),
         "protocol": dataclasses.asdict(protocol),
+        "seeds": {"tuning": TUNING_SEED, "report": REPORT_SEED, "confirmation": CONFIRMATION_SEED},
+        "learning_seconds": learning_seconds,
+        "invocation_seconds": seconds,
         "test": TEST_NAME,
         "rows": [r for rows in rows_by_task.values() for r in rows],
         "sutton_barto_check": check,
         "new_basis": verdicts,
         "not_run": NOT_RUN,
     }
+    if numbers is not None:
+        data["aggregate"] = numbers.pop("methods")
+        data["probability_of_improvement"] = numbers.pop("probability_of_improvement")
+        data["aggregate_details"] = numbers
     atomic_write_text(report_dir / "BENCHMARK.json", json.dumps(data, indent=2) + "\n")
     path = report_dir / "BENCHMARK.md"
     atomic_write_text(path, "\n".join(lines) + "\n")
     return path
+
+
+def across_tasks(suite: Suite, results: dict) -> dict | None:
+    """rliable's aggregates over the distinct tasks the suite has, for the methods that ran on
+    all of them; None with fewer than two such tasks or methods."""
+    tasks = [t for t in suite.tasks if t.key in AGGREGATE_TASKS]
+    methods = [m.key for m in suite.methods if all((t.key, m.key) in results for t in tasks)]
+    if len(tasks) < 2 or len(methods) < 2:
+        return None
+    per_run = {t.key: {m: results[t.key, m].per_run_mean() for m in methods} for t in tasks}
+    return aggregate(per_run, {t.key: t.higher_is_better for t in tasks})

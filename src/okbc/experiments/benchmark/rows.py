@@ -11,7 +11,9 @@ from typing import Any
 import numpy as np
 
 from okbc.experiments.benchmark.protocol import (
+    COLLAPSE_FACTOR,
     CRITERION,
+    DEVELOPED,
     NEW_BASIS,
     SUTTON_BARTO_FIRST_50,
     TUNING_SEED,
@@ -56,15 +58,15 @@ def rerun_command(exp: Experiment) -> str:
     return shlex.join(words)
 
 
-def task_rows(task: Task, results: dict, chosen: dict, suite: Suite) -> list[dict]:
-    """One row per method on ``task``, ranked, each compared with the best (Holm over the
-    family of comparisons with the best)."""
+def task_rows(task: Task, blocks: dict, chosen: dict, suite: Suite) -> list[dict]:
+    """One row per method on ``task``, ranked on the report block, each compared with the
+    best (Holm over the family of comparisons with the best); with a confirmation block, the
+    same comparisons with the same best on its runs, and whether the verdicts agree."""
+    results = blocks["report"]
     rows = []
     for t, key in (k for k in chosen if k[0] == task.key):
         result = results[t, key]
         exp = result.experiment
-        auc_mean, auc_ci = mean_interval(result.per_run_mean())
-        final_mean, final_ci = mean_interval(result.per_run_mean(last=FINAL_EPISODES))
         m = suite.method(key)
         rows.append(
             {
@@ -76,6 +78,7 @@ def task_rows(task: Task, results: dict, chosen: dict, suite: Suite) -> list[dic
                 "learner": exp.learner,
                 "chosen": chosen[t, key]["setting"],
                 "on_grid_edge": grid_edges(m.grid, chosen[t, key]["setting"]),
+                "development": DEVELOPED.get(key, DEVELOPED.get(m.family)),
                 "settings": exp.resolved_settings(),
                 "experiment": exp.to_dict(),
                 "command": rerun_command(exp),
@@ -87,41 +90,92 @@ def task_rows(task: Task, results: dict, chosen: dict, suite: Suite) -> list[dic
                     "grid": m.grid,
                     "scores": chosen[t, key]["scores"],
                 },
-                "n_runs": int(result.steps.shape[0]),
-                "n_diverged": result.diverged_runs,
-                "auc_mean": auc_mean,
-                "auc_ci": list(auc_ci),
-                "final_mean": final_mean,
-                "final_ci": list(final_ci),
+                **block_numbers(result),
                 "steps_per_second": steps_per_second(result),
                 "features_at_end": features_at_end(result),
             }
         )
     sign = -1.0 if task.higher_is_better else 1.0
     rows.sort(key=lambda r: sign * r["auc_mean"])
-    best = results[task.key, rows[0]["method"]].per_run_mean()
-    comparisons = [
-        compare(best, results[task.key, r["method"]].per_run_mean(), task.higher_is_better)
-        for r in rows[1:]
-    ]
-    adjusted = holm([c.p_value for c in comparisons])
-    rows[0].update(rank=1, tied_with_best=True, vs_best=None)
-    for rank, (row, c, p) in enumerate(zip(rows[1:], comparisons, adjusted, strict=True), 2):
-        low, high = c.ci
-        interval_excludes_0 = high < 0 if not task.higher_is_better else low > 0
-        worse = interval_excludes_0 and p < ALPHA
-        row.update(
-            rank=rank,
-            tied_with_best=not worse,
-            vs_best={
-                "difference": -c.difference,  # this method minus the best
-                "ci": [-high, -low],
-                "p_value": c.p_value,
-                "p_holm": p,
-                "cliffs_delta": -c.cliffs_delta,
-            },
-        )
+    verdicts = versus_best(task, [results[task.key, r["method"]] for r in rows])
+    for rank, (row, (verdict, vs)) in enumerate(zip(rows, verdicts, strict=True), 1):
+        row.update(rank=rank, tied_with_best=verdict != "worse", vs_best=vs)
+    threshold = collapse_threshold(task, rows[0]["auc_mean"])
+    for row in rows:
+        row["collapsed"] = collapsed_fraction(results[task.key, row["method"]], task, threshold)
+    confirmation = blocks.get("confirmation")
+    if confirmation is not None:
+        checked = versus_best(task, [confirmation[task.key, r["method"]] for r in rows])
+        any_better = any(verdict == "better" for verdict, _ in checked)
+        for row, (verdict, vs) in zip(rows, checked, strict=True):
+            result = confirmation[task.key, row["method"]]
+            report_verdict = "best" if row["rank"] == 1 else (
+                "tied" if row["tied_with_best"] else "worse"
+            )  # fmt: skip
+            agrees = not any_better if report_verdict == "best" else verdict == report_verdict
+            row["confirmation"] = {
+                **block_numbers(result),
+                "collapsed": collapsed_fraction(result, task, threshold),
+                "verdict": verdict,  # against the report block's best, on these runs
+                "vs_best": vs,
+                "agrees": bool(agrees),
+            }
     return rows
+
+
+def block_numbers(result: Results) -> dict[str, Any]:
+    """A block's runs, failures, AUC and final performance with their intervals."""
+    auc_mean, auc_ci = mean_interval(result.per_run_mean())
+    final_mean, final_ci = mean_interval(result.per_run_mean(last=FINAL_EPISODES))
+    return {
+        "n_runs": int(result.steps.shape[0]),
+        "n_diverged": result.diverged_runs,
+        "auc_mean": auc_mean,
+        "auc_ci": list(auc_ci),
+        "final_mean": final_mean,
+        "final_ci": list(final_ci),
+    }
+
+
+def versus_best(task: Task, ranked: list[Results]) -> list[tuple[str, dict | None]]:
+    """Each result's verdict against the first's ("best" for itself, else "worse", "tied" or
+    "better": the difference's interval excludes 0 and the Holm-adjusted p < 0.05 over the
+    family) and the comparison."""
+    best = ranked[0].per_run_mean()
+    comparisons = [compare(best, r.per_run_mean(), task.higher_is_better) for r in ranked[1:]]
+    adjusted = holm([c.p_value for c in comparisons])
+    out: list[tuple[str, dict | None]] = [("best", None)]
+    for c, p in zip(comparisons, adjusted, strict=True):
+        low, high = c.ci  # the best minus this one
+        best_side = high < 0 if not task.higher_is_better else low > 0
+        other_side = low > 0 if not task.higher_is_better else high < 0
+        verdict = (
+            "tied" if p >= ALPHA else "worse" if best_side else "better" if other_side else "tied"
+        )
+        out.append(
+            (
+                verdict,
+                {
+                    "difference": -c.difference,  # this method minus the best
+                    "ci": [-high, -low],
+                    "p_value": c.p_value,
+                    "p_holm": p,
+                    "cliffs_delta": -c.cliffs_delta,
+                },
+            )
+        )
+    return out
+
+
+def collapse_threshold(task: Task, best_mean: float) -> float:
+    """The AUC beyond which a run counts as collapsed (:data:`COLLAPSE_FACTOR`)."""
+    return best_mean / COLLAPSE_FACTOR if task.higher_is_better else best_mean * COLLAPSE_FACTOR
+
+
+def collapsed_fraction(result: Results, task: Task, threshold: float) -> float:
+    values = result.per_run_mean()
+    bad = values < threshold if task.higher_is_better else values > threshold
+    return float(np.mean(bad))
 
 
 def grid_edges(grid: dict, setting: dict) -> list[str]:
@@ -141,11 +195,12 @@ GOAL_TASKS = ("mountain_car", "acrobot", "cartpole_rlglue_reward")
 RIVALS = ("fourier", "tile_coding")
 
 
-def new_basis_verdicts(suite: Suite, results: dict, rows_by_task: dict) -> dict[str, Any]:
+def new_basis_verdicts(suite: Suite, blocks: dict, rows_by_task: dict) -> dict[str, Any]:
     """okbc's state clustering (its best method per task) against the best Fourier and the best
     tile coding, on the goal's tasks: the difference of per-run means with its interval and
     permutation p (Holm over the whole family), and whether the two methods' own 95%
-    intervals are apart; and its first-50 mean on Sutton & Barto's protocol against 178."""
+    intervals are apart, in each block; and its first-50 mean on Sutton & Barto's protocol
+    against 178."""
     tasks = [t for t in suite.tasks if t.key in GOAL_TASKS]
     pairs = []
     for task in tasks:
@@ -157,19 +212,56 @@ def new_basis_verdicts(suite: Suite, results: dict, rows_by_task: dict) -> dict[
             rival = next((r for r in rows if r["family"] == rival_basis), None)
             if rival is not None:
                 pairs.append((task, ours, rival))
-    comparisons = [
-        compare(
-            results[t.key, ours["method"]].per_run_mean(),
-            results[t.key, rival["method"]].per_run_mean(),
-            t.higher_is_better,
+    records = [
+        {
+            "task": task.key,
+            "method": ours["method"],
+            "rival": rival["method"],
+            "rival_basis": rival["basis"],
+            **verdict,
+        }
+        for (task, ours, rival), verdict in zip(
+            pairs, pair_verdicts(pairs, blocks["report"]), strict=True
         )
-        for t, ours, rival in pairs
     ]
+    if "confirmation" in blocks:
+        confirmed = pair_verdicts(pairs, blocks["confirmation"])
+        for record, verdict in zip(records, confirmed, strict=True):
+            record["confirmation"] = verdict
+            record["agrees"] = verdict["verdict"] == record["verdict"]
+    sutton_barto = []  # every learner of the basis: which one to believe is not chosen here
+    for row in rows_by_task.get("mountain_car_sb", []):
+        if row["family"] != NEW_BASIS:
+            continue
+        sutton_barto.append(
+            {
+                "method": row["method"],
+                **{
+                    block: first_50(results["mountain_car_sb", row["method"]])
+                    for block, results in blocks.items()
+                },
+            }
+        )
+    return {"comparisons": records, "sutton_barto": sutton_barto}
+
+
+def pair_verdicts(pairs: list, results: dict) -> list[dict[str, Any]]:
+    """For each (task, ours, rival), on ``results``' runs: both AUCs, the difference with its
+    interval, the Holm-adjusted p over the pairs, and the verdict."""
+    out = []
+    comparisons = []
+    for task, ours, rival in pairs:
+        mine = results[task.key, ours["method"]]
+        theirs = results[task.key, rival["method"]]
+        comparisons.append(
+            compare(mine.per_run_mean(), theirs.per_run_mean(), task.higher_is_better)
+        )
+        out.append((task, mean_interval(mine.per_run_mean()), mean_interval(theirs.per_run_mean())))
     adjusted = holm([c.p_value for c in comparisons])
     records = []
-    for (task, ours, rival), c, p in zip(pairs, comparisons, adjusted, strict=True):
-        low, high = ours["auc_ci"]
-        rival_low, rival_high = rival["auc_ci"]
+    for (task, (mean, (low, high)), (rival_mean, (rival_low, rival_high))), c, p in zip(
+        out, comparisons, adjusted, strict=True
+    ):
         apart_better = low > rival_high if task.higher_is_better else high < rival_low
         apart_worse = high < rival_low if task.higher_is_better else low > rival_high
         # c.difference is ours minus the rival, in steps
@@ -179,12 +271,8 @@ def new_basis_verdicts(suite: Suite, results: dict, rows_by_task: dict) -> dict[
         better, worse = ours_side and p < ALPHA, rival_side and p < ALPHA
         records.append(
             {
-                "task": task.key,
-                "method": ours["method"],
-                "rival": rival["method"],
-                "rival_basis": rival["basis"],
-                "auc": [ours["auc_mean"], *ours["auc_ci"]],
-                "rival_auc": [rival["auc_mean"], *rival["auc_ci"]],
+                "auc": [mean, low, high],
+                "rival_auc": [rival_mean, rival_low, rival_high],
                 "difference": c.difference,  # ours minus the rival, in steps
                 "difference_ci": list(c.ci),
                 "p_holm": p,
@@ -200,44 +288,39 @@ def new_basis_verdicts(suite: Suite, results: dict, rows_by_task: dict) -> dict[
                 ),
             }
         )
-    sutton_barto = []  # every learner of the basis: which one to believe is not chosen here
-    for row in rows_by_task.get("mountain_car_sb", []):
-        if row["family"] != NEW_BASIS:
-            continue
-        result = results["mountain_car_sb", row["method"]]
-        first = min(50, result.steps.shape[1])
-        mean, ci = mean_interval(result.per_run_mean(first=first))
-        sutton_barto.append(
-            {
-                "method": row["method"],
-                "episodes": first,
-                "mean": mean,
-                "ci": list(ci),
-                "published": SUTTON_BARTO_FIRST_50,
-                "below_published": bool(ci[1] < SUTTON_BARTO_FIRST_50),
-            }
-        )
-    return {"comparisons": records, "sutton_barto": sutton_barto}
+    return records
 
 
-def sutton_barto_record(suite: Suite, results: dict) -> dict | None:
-    if suite.check is None:
-        return None
-    result = next((r for (_, m), r in results.items() if m == suite.check.key), None)
-    if result is None:
-        return None
+def first_50(result: Results) -> dict[str, Any]:
+    """The mean over the first 50 episodes (Sutton & Barto's measure) and its interval, against
+    their Fig. 12.10's best."""
     first = min(50, result.steps.shape[1])
     mean, ci = mean_interval(result.per_run_mean(first=first))
     return {
-        "method": suite.check.title,
-        "settings": result.experiment.resolved_settings(),
         "episodes": first,
         "n_runs": int(result.steps.shape[0]),
         "n_diverged": result.diverged_runs,
         "mean": mean,
         "ci": list(ci),
         "published": SUTTON_BARTO_FIRST_50,
-        "published_source": "Sutton & Barto (2018), Fig. 12.10, read from the figure",
+        "below_published": bool(ci[1] < SUTTON_BARTO_FIRST_50),
         "published_within_ci": bool(ci[0] <= SUTTON_BARTO_FIRST_50 <= ci[1]),
         "relative_difference": (mean - SUTTON_BARTO_FIRST_50) / SUTTON_BARTO_FIRST_50,
+    }
+
+
+def sutton_barto_record(suite: Suite, blocks: dict) -> dict | None:
+    if suite.check is None:
+        return None
+    found = {
+        block: next((r for (_, m), r in results.items() if m == suite.check.key), None)
+        for block, results in blocks.items()
+    }
+    if found["report"] is None:
+        return None
+    return {
+        "method": suite.check.title,
+        "settings": found["report"].experiment.resolved_settings(),
+        "published_source": "Sutton & Barto (2018), Fig. 12.10, read from the figure",
+        **{block: first_50(result) for block, result in found.items()},
     }

@@ -14,6 +14,7 @@ import numpy as np
 
 from okbc.experiments._pool import worker_pool
 from okbc.experiments.benchmark.protocol import (
+    CONFIRMATION_SEED,
     FULL,
     REPORT_SEED,
     SHORT,
@@ -68,15 +69,17 @@ def benchmark(
         local = scheduler is None and workers > 1
         # One pool for both phases: its workers keep the kernels they compiled while tuning.
         with worker_pool(workers) if local else contextlib.nullcontext() as pool:
-            results, chosen = _run(suite, out, workers, scheduler, stream, pool)
+            blocks, chosen, learning = _run(suite, out, workers, scheduler, stream, pool)
         say(stream, "benchmark: statistics (bootstrap intervals, permutation tests) and figures")
-        path = write_report(report_dir, suite, results, chosen, time.monotonic() - start)
+        path = write_report(report_dir, suite, blocks, chosen, time.monotonic() - start, learning)
     say(stream, f"report: {path}\nfigures: {report_dir / 'figures'}")
     return path
 
 
-def _run(suite: Suite, out: Path, workers, scheduler, stream, pool) -> tuple[dict, dict]:
-    """Tune, choose, and run the chosen settings: (report results, choices)."""
+def _run(suite: Suite, out: Path, workers, scheduler, stream, pool) -> tuple[dict, dict, dict]:
+    """Tune, choose, and run the chosen settings on the report seeds, then on the
+    confirmation seeds: ({"report": results, "confirmation": results}, choices, each phase's
+    learning seconds summed over its units)."""
     protocol = suite.protocol
     tuning = {
         (t.key, m.key, i): experiment(t, m, s, protocol.tuning_runs, TUNING_SEED, protocol)
@@ -88,26 +91,31 @@ def _run(suite: Suite, out: Path, workers, scheduler, stream, pool) -> tuple[dic
     run_units(units, out, workers, scheduler, stream, "benchmark: tuning", pool)
     say(stream, "benchmark: choosing each method's setting (bootstrap intervals)")
     tuning_results = {k: results_of(exp, out) for k, exp in tuning.items()}
+    learning = {"tuning": sum(r.wall_seconds for r in tuning_results.values())}
     chosen = {
         (t.key, m.key): choose(suite.task(t.tuned_on or t.key), m, tuning_results, protocol)
         for t, m in suite.pairs()
     }
-    report = {
-        (t, m): experiment(
-            suite.task(t),
-            suite.method(m),
-            choice["setting"],
-            protocol.report_runs,
-            REPORT_SEED,
-            protocol,
-        )
-        for (t, m), choice in chosen.items()
-    }
-    for t, m in suite.pairs(methods=() if suite.check is None else (suite.check,)):
-        report[t.key, m.key] = experiment(t, m, {}, protocol.report_runs, REPORT_SEED, protocol)
-    units = [u for exp in report.values() for u in units_of(exp)]
-    run_units(units, out, workers, scheduler, stream, "benchmark: report", pool)
-    return {k: results_of(exp, out) for k, exp in report.items()}, chosen
+    blocks = {}
+    for block, runs, seed in (
+        ("report", protocol.report_runs, REPORT_SEED),
+        ("confirmation", protocol.confirmation_runs, CONFIRMATION_SEED),
+    ):
+        if runs == 0:
+            continue
+        experiments = {
+            (t, m): experiment(
+                suite.task(t), suite.method(m), choice["setting"], runs, seed, protocol
+            )
+            for (t, m), choice in chosen.items()
+        }
+        for t, m in suite.pairs(methods=() if suite.check is None else (suite.check,)):
+            experiments[t.key, m.key] = experiment(t, m, {}, runs, seed, protocol)
+        units = [u for exp in experiments.values() for u in units_of(exp)]
+        run_units(units, out, workers, scheduler, stream, f"benchmark: {block}", pool)
+        blocks[block] = {k: results_of(exp, out) for k, exp in experiments.items()}
+        learning[block] = sum(r.wall_seconds for r in blocks[block].values())
+    return blocks, chosen, learning
 
 
 def choose(task: Task, m: Method, tuning: dict, protocol: Protocol) -> dict[str, Any]:

@@ -1,0 +1,105 @@
+"""One answer across tasks, by rliable (Agarwal, Schwarzer, Castro, Courville & Bellemare,
+NeurIPS 2021): each run's AUC normalised per task, then over runs and tasks the interquartile
+mean (IQM) and the mean with stratified bootstrap 95% intervals, performance profiles, and the
+probability that a method improves on another."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from rliable import library as rly
+from rliable import metrics
+
+# The distinct protocols: Cart-Pole's +1 reward repeats the RL-Library one's runs with
+# another reward and its settings, so it is left out rather than counted twice.
+AGGREGATE_TASKS = ("mountain_car", "mountain_car_sb", "acrobot", "cartpole_rlglue_reward")
+NORMALISATION = (
+    "each run's AUC, per task, as (worst - AUC) / (worst - best) where lower is better "
+    "(the same with signs turned where longer is better): 0 at the worst method's mean on the "
+    "task, 1 at the best's, among the methods aggregated; a run may fall outside [0, 1]"
+)
+REPS = 2000  # bootstrap resamples of the IQM and the mean, and of the profiles
+IMPROVEMENT_REPS = 500  # per pair of methods: 240 pairs at 2,000 take about 13 minutes
+PROFILE_TAUS = np.linspace(-0.5, 1.5, 81)  # normalised score thresholds of the profiles
+SEED = 0  # the bootstraps' generator: the same numbers from the same runs
+
+
+def normalised_scores(per_run: dict[str, dict[str, np.ndarray]], higher_is_better: dict):
+    """``{method: (runs, tasks)}`` of normalised scores, from ``per_run[task][method]`` (the
+    per-run means of the report runs, the same number for every method on a task)."""
+    tasks = list(per_run)
+    methods = list(per_run[tasks[0]])
+    columns = []
+    for task in tasks:
+        means = {m: float(np.mean(per_run[task][m])) for m in methods}
+        pick = max if higher_is_better[task] else min
+        best = pick(means.values())
+        worst = (min if higher_is_better[task] else max)(means.values())
+        span = (best - worst) or 1.0  # every method alike: all at 0
+        columns.append({m: (per_run[task][m] - worst) / span for m in methods})
+    return {m: np.stack([c[m] for c in columns], axis=1) for m in methods}
+
+
+def aggregate(
+    per_run: dict[str, dict[str, np.ndarray]],
+    higher_is_better: dict[str, bool],
+    reps: int = REPS,
+    improvement_reps: int = IMPROVEMENT_REPS,
+) -> dict[str, Any]:
+    """IQM and mean with intervals, performance profiles and probabilities of improvement of
+    the methods that ran on every task of ``per_run`` (``per_run[task][method]``: per-run
+    means)."""
+    scores = normalised_scores(per_run, higher_is_better)
+
+    def estimates(score_dict, func, reps):
+        # rliable's stratified bootstraps draw their indices from numpy's global generator
+        # (its random_state reaches only arch's, which they do not use)
+        np.random.seed(SEED)  # noqa: NPY002
+        return rly.get_interval_estimates(score_dict, func, reps=reps)
+
+    point, intervals = estimates(
+        scores, lambda x: np.array([metrics.aggregate_iqm(x), metrics.aggregate_mean(x)]), reps
+    )
+    # rliable's create_performance_profile, whose bootstrap takes no generator
+    profiles, profile_cis = estimates(
+        scores, lambda x: rly.score_distributions(x, PROFILE_TAUS), reps
+    )
+    methods = list(scores)
+    pairs = {f"{a},{b}": (scores[a], scores[b]) for a in methods for b in methods if a != b}
+    improvement, improvement_cis = estimates(
+        pairs, metrics.probability_of_improvement, improvement_reps
+    )
+    return {
+        "tasks": list(per_run),
+        "normalisation": NORMALISATION,
+        "reps": reps,
+        "improvement_reps": improvement_reps,
+        "methods": {
+            m: {
+                "iqm": float(point[m][0]),
+                "iqm_ci": [float(v) for v in intervals[m][:, 0]],
+                "mean": float(point[m][1]),
+                "mean_ci": [float(v) for v in intervals[m][:, 1]],
+            }
+            for m in methods
+        },
+        "performance_profiles": {
+            "taus": PROFILE_TAUS.tolist(),
+            **{
+                m: {"fraction": profiles[m].tolist(), "ci": profile_cis[m].tolist()}
+                for m in methods
+            },
+        },
+        "probability_of_improvement": {
+            a: {
+                b: [
+                    float(improvement[f"{a},{b}"]),
+                    [float(v) for v in improvement_cis[f"{a},{b}"][:, 0]],
+                ]
+                for b in methods
+                if b != a
+            }
+            for a in methods
+        },
+    }

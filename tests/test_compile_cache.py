@@ -44,3 +44,13 @@ def test_each_specialisation_has_its_own_cache_entry_and_a_new_process_loads_it(
     )
     indexes = {p.name.split("-")[0] for p in tmp_path.rglob("*run_episode_*.nbi")}
     assert len(indexes) == 2  # one per task: never shared
+
+
+def test_a_comment_or_docstring_keeps_the_code_digest_and_code_does_not():
+    from okbc._source import code_of
+
+    source = 'def f(x):\n    """Twice x."""\n    return 2 * x  # doubled\n'
+    assert code_of(source) == code_of('def f(x):\n    """Twice."""\n    return 2 * x\n')
+    assert code_of(source) == code_of("def f(x):\n    return 2 * x\n")
+    assert code_of(source) != code_of("def f(x):\n    return 3 * x\n")
+    assert code_of(source) != code_of('def f(x):\n    y = "Twice x."\n    return 2 * x\n')

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ast
 import functools
 import hashlib
 from pathlib import Path
@@ -26,7 +27,8 @@ LEARNING_CODE = (
 @functools.cache
 def digest(parts: tuple[str, ...] | None = None) -> str:
     """SHA-256 of the installed modules under ``parts`` (files or folders of the package;
-    ``None``: all of it), names and contents in a fixed order."""
+    ``None``: all of it), names and code in a fixed order: their syntax trees without
+    docstrings, so that editing a comment or a docstring keeps results and compiled kernels."""
     roots = [PACKAGE] if parts is None else [PACKAGE / part for part in parts]
     files = sorted(
         {p for root in roots for p in ([root] if root.is_file() else root.rglob("*.py"))}
@@ -34,8 +36,29 @@ def digest(parts: tuple[str, ...] | None = None) -> str:
     hasher = hashlib.sha256()
     for path in files:
         hasher.update(path.relative_to(PACKAGE).as_posix().encode())
-        hasher.update(path.read_bytes())
+        hasher.update(_file_code(path).encode())
     return hasher.hexdigest()
+
+
+@functools.cache
+def _file_code(path: Path) -> str:  # both digests read most files: parsed once
+    return code_of(path.read_text(encoding="utf-8"))
+
+
+def code_of(source: str) -> str:
+    """The code of a module's ``source``: its syntax tree, less comments and docstrings."""
+    tree = ast.parse(source)
+    for node in ast.walk(tree):
+        body = getattr(node, "body", None)
+        if (
+            isinstance(node, ast.Module | ast.ClassDef | ast.FunctionDef | ast.AsyncFunctionDef)
+            and body
+            and isinstance(body[0], ast.Expr)
+            and isinstance(body[0].value, ast.Constant)
+            and isinstance(body[0].value.value, str)
+        ):
+            node.body = body[1:] or [ast.Pass()]
+    return ast.dump(tree)
 
 
 def learning_code() -> str:

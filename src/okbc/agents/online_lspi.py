@@ -33,8 +33,11 @@ every ``relearn_every`` transitions, if the basis has since changed a feature th
 before (a move, or a discovery that deactivates parents), relearns from them: A and b afresh
 over the window with the current features, for the greedy policy of the current weights, then
 solved (one policy evaluation of offline LSPI over the window); older transitions are dropped.
-A relearning costs one update per remembered transition, so with ``window`` =
-``relearn_every`` it at most doubles the cost per step (it happens only when features moved).
+A relearning costs, per remembered transition, the features of its two states and one update,
+about what the transition cost the first time: with ``window`` = ``relearn_every`` (and
+features moving all the time, as the clusters' do) about twice the cost per step. The
+benchmark measured 58,600 -> 25,600 steps per second for the paper's clustering on Mountain
+Car; rows whose features only grow did not change at all.
 Measured with the paper's clustering (sigma0 0.06) on Mountain Car (RL-Glue), 40 episodes, 16
 seeds, relearning against none: with the benchmark's 128 features, where the clusters run out
 and the winners keep moving to cover new states, the median steps per episode went from 332 to

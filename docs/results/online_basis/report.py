@@ -136,7 +136,10 @@ def verdict_lines(data: dict, suite: B.Suite) -> list[str]:
     lines = []
     for task_key in B.GOAL_TASKS:
         mine = [v for v in verdicts["comparisons"] if v["task"] == task_key]
-        met = len(mine) == 2 and all(v["verdict"].startswith("beats") for v in mine)
+        # met in both blocks: a verdict the confirmation block does not repeat is no finding
+        met = len(mine) == 2 and all(
+            v["verdict"].startswith("beats") and v.get("agrees", True) for v in mine
+        )
         against = "; ".join(
             f"against the best {RIVAL_NAMES[v['rival_basis']]} method "
             f"({suite.method(v['rival']).title}): {v['verdict']}, {v['difference']:+,.0f} steps "
@@ -148,11 +151,16 @@ def verdict_lines(data: dict, suite: B.Suite) -> list[str]:
             f"{against[0].upper() + against[1:]}."
         )
     for sb in verdicts["sutton_barto"]:
-        met = "met" if sb["below_published"] else "not met"
+        blocks = [block for block in ("report", "confirmation") if block in sb]
+        met = "met" if all(sb[block]["below_published"] for block in blocks) else "not met"
         lines.append(
             f"- **Sutton & Barto's Mountain Car, below about 178 over the first 50 episodes, "
             f"{suite.method(sb['method']).title}: goal {met}.** "
-            f"{interval_text(sb['mean'], sb['ci'])}."
+            + "; ".join(
+                f"{block} block {interval_text(sb[block]['mean'], sb[block]['ci'])}"
+                for block in blocks
+            )
+            + "."
         )
     return [*lines, "", *B.new_basis_section(suite, verdicts)[1:]]
 

@@ -45,6 +45,28 @@ def fourier_features(coefficients, s, n_actions):
     return phi
 
 
+def random_transitions(rng, count, n_actions, terminal_every):
+    """(s, a, reward, s', terminated) in the unit square, every ``terminal_every``-th terminal."""
+    return [
+        (rng.random(2), int(rng.integers(n_actions)), float(rng.normal()), rng.random(2),
+         t % terminal_every == terminal_every - 1)
+        for t in range(count)
+    ]  # fmt: skip
+
+
+def learn_from(arrays, w, basis, transition, learner_settings):
+    """online_lspi.update on one transition, with ``basis``'s features."""
+    s, a, reward, s_next, terminated = transition
+    n, m = basis.n_features, basis.n_actions
+    phi_s, active_s = basis.feature_matrix(s)
+    phi_next, active_next = basis.feature_matrix(s_next)
+    online_lspi.update(
+        arrays, w, np.ones(n), phi_s, active_s, a, phi_next, active_next, -1, np.zeros(m),
+        False, n, reward, terminated, learner_settings,
+    )  # fmt: skip
+    return phi_s
+
+
 def test_solved_weights_are_the_direct_lstdq_solution_on_a_batch():
     rng = np.random.default_rng(0)
     basis = Fourier(order=2)
@@ -54,34 +76,18 @@ def test_solved_weights_are_the_direct_lstdq_solution_on_a_batch():
     w_policy = rng.normal(size=n)  # the greedy policy that LSTD-Q evaluates on this batch
     arrays = (np.eye(n) / regularization, np.zeros(n), np.zeros(1, dtype=np.int64))
     arrays += tuple(_no_window(2).values())
-    A = regularization * np.eye(n)
-    b = np.zeros(n)
     learner_settings = settings(gamma, regularization, solve_every=10**9)
     w = w_policy.copy()
-    for t in range(batch):
-        s, s_next = rng.random(2), rng.random(2)
-        a, reward, terminated = int(rng.integers(m)), float(rng.normal()), t % 17 == 16
-        phi_s, active_s = basis.feature_matrix(s)
-        phi_next, active_next = basis.feature_matrix(s_next)
-        online_lspi.update(
-            arrays, w, np.ones(n), phi_s, active_s, a, phi_next, active_next, -1, np.zeros(m),
-            False, n, reward, terminated, learner_settings,
-        )  # fmt: skip
-        # the same transition, by hand
+    transitions = random_transitions(rng, batch, m, 17)
+    for transition in transitions:
+        phi_s = learn_from(arrays, w, basis, transition, learner_settings)
+        s, a = transition[:2]  # the features, by hand
         u = fourier_features(basis.coefficients, s, m)[:, a]
         np.testing.assert_allclose(u, phi_s[:, a], rtol=1e-12, atol=1e-15)
-        if terminated:
-            v = u
-        else:
-            next_features = fourier_features(basis.coefficients, s_next, m)
-            h = int(np.argmax(w_policy @ next_features))
-            v = u - gamma * next_features[:, h]
-        A += np.outer(u, v)
-        b += u * reward
     np.testing.assert_array_equal(w, w_policy)  # no solve yet: solve_every was not reached
     online_lspi.solve(arrays[0], arrays[1], n, w)
-    expected = np.linalg.solve(A, b)
-    np.testing.assert_allclose(w, expected, rtol=1e-8, atol=1e-10)
+    A, b = lstdq(transitions, basis, w_policy, gamma, regularization, m)
+    np.testing.assert_allclose(w, np.linalg.solve(A, b), rtol=1e-8, atol=1e-10)
     np.testing.assert_allclose(arrays[0] @ A, np.eye(n), atol=1e-8)  # the inverse it keeps
     assert arrays[2][0] == batch
 
@@ -112,8 +118,8 @@ def _no_window(n_dims, window=0):
 
 
 def lstdq(transitions, basis, w_policy, gamma, regularization, m):
-    """LSTD-Q's regularised solution over a batch, by hand, for the greedy policy of
-    ``w_policy``."""
+    """LSTD-Q's regularised system (A + regularization I, b) over a batch, by hand, for the
+    greedy policy of ``w_policy``."""
     n = basis.n_features
     A, b = regularization * np.eye(n), np.zeros(n)
     for s, a, reward, s_next, terminated in transitions:
@@ -124,7 +130,7 @@ def lstdq(transitions, basis, w_policy, gamma, regularization, m):
             v = u - gamma * next_features[:, int(np.argmax(w_policy @ next_features))]
         A += np.outer(u, v)
         b += u * reward
-    return np.linalg.solve(A, b)
+    return A, b
 
 
 def test_relearning_is_lstdq_afresh_over_the_window_once_the_basis_changed():
@@ -137,23 +143,12 @@ def test_relearning_is_lstdq_afresh_over_the_window_once_the_basis_changed():
     arrays = (np.eye(n) / regularization, np.zeros(n), np.zeros(1, dtype=np.int64))
     arrays += tuple(_no_window(2, window).values())
     w = rng.normal(size=n)
-    seen, counts = [], []
-    for t in range(15):
-        s, s_next = rng.random(2), rng.random(2)
-        a, reward, terminated = int(rng.integers(m)), float(rng.normal()), t % 4 == 3
-        phi_s, active_s = basis.feature_matrix(s)
-        phi_next, active_next = basis.feature_matrix(s_next)
-        online_lspi.update(
-            arrays, w, np.ones(n), phi_s, active_s, a, phi_next, active_next, -1, np.zeros(m),
-            False, n, reward, terminated, learner_settings,
-        )  # fmt: skip
+    seen = random_transitions(rng, 15, m, 4)
+    counts = []
+    for t, transition in enumerate(seen):
+        learn_from(arrays, w, basis, transition, learner_settings)
         changed = t == 11  # the basis changes once, after the relearning due at 10 was skipped
-        seen.append((s, a, reward, s_next, terminated))
-        counts.append(
-            online_lspi.remember(
-                arrays, s, a, reward, s_next, terminated, changed, learner_settings
-            )
-        )
+        counts.append(online_lspi.remember(arrays, *transition, changed, learner_settings))
     # due every 5 transitions, only once something changed; the window's 7, oldest first
     assert counts == [0] * 14 + [window]
     recalled = [online_lspi.recall(arrays, k, window) for k in range(window)]
@@ -171,8 +166,8 @@ def test_relearning_is_lstdq_afresh_over_the_window_once_the_basis_changed():
         )  # fmt: skip
         if k < window - 1:
             np.testing.assert_array_equal(w, w_policy)  # solved once, at the end
-    expected = lstdq(seen[-window:], basis, w_policy, gamma, regularization, m)
-    np.testing.assert_allclose(w, expected, rtol=1e-8, atol=1e-10)
+    A, b = lstdq(seen[-window:], basis, w_policy, gamma, regularization, m)
+    np.testing.assert_allclose(w, np.linalg.solve(A, b), rtol=1e-8, atol=1e-10)
     assert arrays[2][0] == 15 and not arrays[-1][0]  # the count is the transitions', unchanged
 
 

@@ -33,10 +33,9 @@ def normalised_scores(per_run: dict[str, dict[str, np.ndarray]], higher_is_bette
     columns = []
     for task in tasks:
         means = {m: float(np.mean(per_run[task][m])) for m in methods}
-        pick = max if higher_is_better[task] else min
-        best = pick(means.values())
-        worst = (min if higher_is_better[task] else max)(means.values())
-        span = (best - worst) or 1.0  # every method alike: all at 0
+        best, worst = (max, min) if higher_is_better[task] else (min, max)
+        best, worst = best(means.values()), worst(means.values())
+        span = (best - worst) or 1.0  # every method's mean alike: each run's offset from it
         columns.append({m: (per_run[task][m] - worst) / span for m in methods})
     return {m: np.stack([c[m] for c in columns], axis=1) for m in methods}
 

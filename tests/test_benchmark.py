@@ -7,6 +7,7 @@ import csv
 import dataclasses
 import json
 import shlex
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,6 +19,7 @@ from okbc.experiments import benchmark as bench
 from okbc.experiments.benchmark import Method, Protocol, Suite, Task
 from okbc.experiments.config import Experiment
 from okbc.experiments.statistics import conservative_bound, holm, interval_text
+from okbc.experiments.sweep import load_sweep
 
 TINY = Protocol("test", tuning_runs=2, report_runs=3, confirmation_runs=2, max_episodes=None)
 TASKS = (
@@ -202,6 +204,20 @@ def test_each_row_is_tested_again_on_the_confirmation_block(tiny):
         )
     }  # fmt: skip
     assert not seeds["confirmation"] & (seeds["report"] | seeds["tuning"])
+
+
+def test_no_committed_development_sweep_draws_report_or_confirmation_seeds():
+    """A default chosen on a sweep's seeds is developed on them: they must not be reported."""
+    reported = {
+        bench.experiment(TASKS[0], METHODS[0], {}, runs, seed, TINY).run_seed(r)
+        for runs, seed in ((50, bench.REPORT_SEED), (20, bench.CONFIRMATION_SEED))
+        for r in range(runs)
+    }
+    sweeps = sorted((Path(__file__).parents[1] / "docs" / "results").glob("*/*.toml"))
+    assert len(sweeps) >= 5  # the sigma0 sweeps and the ablations
+    for path in sweeps:
+        drawn = {u.experiment.run_seed(u.run) for u in load_sweep(path).units()}
+        assert not drawn & reported, path
 
 
 class Runs:

@@ -550,6 +550,12 @@ def run_episode(
         active_s, active_next = active_next, active_s
 
 
+@njit(inline="always", cache=True)
+def relearn_never(basis, n, w, learner, count, q, settings):
+    """``relearn`` of a learner that remembers nothing (``count`` is always 0): bound in its
+    place so that such a learner does not compile the relearning template it never runs."""
+
+
 def _unbound(*args):
     raise RuntimeError("a kernel template was called unspecialized: use specialize()")
 
@@ -588,6 +594,9 @@ def specialize(basis: BasisKernels, learner: LearnerKernels, task=None) -> Simpl
     names = sorted(f"{k}={v.py_func.__module__}.{v.py_func.__qualname__}" for k, v in bound.items())
     key = hashlib.sha256("\n".join([_source.digest(), *names]).encode()).hexdigest()[:16]
     for template in _TEMPLATES:
+        if template is relearn and learner.remember is remember_nothing:
+            namespace["relearn"] = relearn_never
+            continue
         copy = types.FunctionType(template.__code__, namespace, template.__name__)
         copy.__qualname__ = f"{template.__name__}_{key}"
         # Inlined into run_episode: a call that passes arrays costs reference counting per array.

@@ -20,8 +20,9 @@ REPORT_SEED = 0
 TUNING_SEED = 1000  # spawns seeds disjoint from the report seeds'
 
 
-# The confirmation block: each chosen setting again, on seeds disjoint from both.
-CONFIRMATION_SEED = 2000
+# The confirmation block: each chosen setting again, on seeds disjoint from both and from every
+# committed development sweep's (docs/results/sigma0 chose sigma0's default on seed 2000's).
+CONFIRMATION_SEED = 3000
 
 
 # A run collapsed when its AUC is this many times the task's best mean (a third of it where

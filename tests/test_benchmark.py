@@ -260,21 +260,28 @@ def test_one_answer_across_tasks_normalises_each_task_and_aggregates_with_rliabl
     aggregate, pairs = data["aggregate"], data["probability_of_improvement"]
     assert set(aggregate) == {m.key for m in METHODS}  # every method ran on both tasks
     for method, numbers in aggregate.items():
-        # the mean of normalised per-run scores is the mean over tasks of the normalised mean
-        expected = []
+        # the mean of normalised per-run scores is the mean over tasks of the normalised mean;
+        # the confirmation block is normalised by the report block's ends
+        expected, confirmation = [], []
         for task in TASKS:
-            means = {r["method"]: r["auc_mean"] for r in rows if r["task"] == task.key}
+            task_rows = {r["method"]: r for r in rows if r["task"] == task.key}
+            means = {m: r["auc_mean"] for m, r in task_rows.items()}
             best, worst = (max, min) if task.higher_is_better else (min, max)
             b, w = best(means.values()), worst(means.values())
             expected.append((means[method] - w) / (b - w))
+            confirmation.append((task_rows[method]["confirmation"]["auc_mean"] - w) / (b - w))
         assert numbers["mean"] == pytest.approx(np.mean(expected))
-        assert numbers["mean_ci"][0] <= numbers["mean"] <= numbers["mean_ci"][1]
-        assert numbers["iqm_ci"][0] <= numbers["iqm"] <= numbers["iqm_ci"][1]
+        assert numbers["confirmation"]["mean"] == pytest.approx(np.mean(confirmation))
+        for block in (numbers, numbers["confirmation"]):
+            assert block["mean_ci"][0] <= block["mean"] <= block["mean_ci"][1]
+            assert block["iqm_ci"][0] <= block["iqm"] <= block["iqm_ci"][1]
         for other, (p, (low, high)) in pairs[method].items():
             assert low <= p <= high and p + pairs[other][method][0] == pytest.approx(1.0)
     for name in ("aggregate", "profiles", "improvement"):
         assert (out / "report" / "figures" / f"benchmark_{name}.png").exists()
-    assert "## One answer across tasks (rliable)" in (out / "report" / "BENCHMARK.md").read_text()
+    text = (out / "report" / "BENCHMARK.md").read_text()
+    assert "## One answer across tasks (rliable)" in text and "confirmation IQM" in text
+    assert "First by IQM: " in text
 
 
 def test_running_again_resumes_and_another_protocol_reuses_the_units_it_shares(tiny):
@@ -286,6 +293,14 @@ def test_running_again_resumes_and_another_protocol_reuses_the_units_it_shares(t
     assert sorted((out / "runs" / "units").iterdir()) == units
     assert [p.stat().st_mtime_ns for p in units] == stamps  # nothing was run again
     assert report(out)["rows"] == before
+    invocations = json.loads((out / "runs" / "invocations.json").read_text())
+    assert report(out)["invocations"] == invocations and len(invocations) == 2
+    assert all(i["seconds"] >= 0 for i in invocations)
+    total = sum(i["seconds"] for i in invocations) / 60
+    assert (
+        f"Wall time: {total:,.1f} minutes over 2 invocations"
+        in (out / "report" / "BENCHMARK.md").read_text()
+    )
     fewer = Suite(TINY, TASKS, METHODS[:2], CHECK)  # methods may change: units are reused
     bench.benchmark(out / "runs", out / "fewer", workers=1, stream=None, suite=fewer)
     assert [p.stat().st_mtime_ns for p in units] == stamps
@@ -333,6 +348,30 @@ def test_the_new_basis_is_compared_with_its_rivals_and_the_verdict_follows(tiny)
     assert "Where okbc's state clustering stands" in (out / "report" / "BENCHMARK.md").read_text()
 
 
+@pytest.mark.parametrize(
+    "invocations",
+    [
+        {"started": "x", "revision": "y", "seconds": 1.0},  # not a list
+        [{"started": "x", "revision": "y", "seconds": -1.0}],
+        [{"started": "x", "revision": "y", "seconds": "60"}],
+        [{"started": "x", "revision": "y", "seconds": True}],
+        [{"started": "x", "revision": "y", "seconds": 1e400}],  # inf
+        [{"started": "x", "revision": "y"}],
+        [{"started": "x", "revision": "y", "seconds": 1.0, "units": 3}],
+        [{"started": 1, "revision": "y", "seconds": 1.0}],
+        ["x"],
+    ],
+)
+def test_a_crafted_invocation_record_is_refused_before_anything_is_written(tmp_path, invocations):
+    out = tmp_path / "runs"
+    out.mkdir()
+    (out / "invocations.json").write_text(json.dumps(invocations))
+    with pytest.raises(ValueError, match="invocation"):
+        bench.benchmark(out, workers=1, stream=None, suite=Suite(TINY, TASKS, METHODS, CHECK))
+    written = sorted(p.name for p in out.iterdir() if not p.name.startswith(".okbc."))  # lock
+    assert written == ["invocations.json"]
+
+
 def test_bad_workers_are_refused_before_anything_is_written(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
         cli.main(["benchmark", "--out", str(tmp_path / "b"), "--workers", "0"])
@@ -377,6 +416,8 @@ def test_online_bases_are_side_by_side_each_with_its_best_learner(tiny):
             )
             assert f"| {best['rank']} of {len(rows)} |" in line
             assert interval_text(best["auc_mean"], best["auc_ci"]) in line
+            # a tie the confirmation block does not give again is marked
+            assert ("(not confirmed)" in line) == (not best["confirmation"]["agrees"])
             assert best["features_at_end"] > 0
     # okbc's state clustering is compared with its rivals, never the local Gaussians row
     assert {c["method"] for c in data["new_basis"]["comparisons"]} == {"sc"}

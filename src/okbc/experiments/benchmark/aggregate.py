@@ -17,7 +17,8 @@ AGGREGATE_TASKS = ("mountain_car", "mountain_car_sb", "acrobot", "cartpole_rlglu
 NORMALISATION = (
     "each run's AUC, per task, as (worst - AUC) / (worst - best) where lower is better "
     "(the same with signs turned where longer is better): 0 at the worst method's mean on the "
-    "task, 1 at the best's, among the methods aggregated; a run may fall outside [0, 1]"
+    "task, 1 at the best's, among the methods aggregated (the report block's means, for both "
+    "blocks); a run may fall outside [0, 1]"
 )
 REPS = 2000  # bootstrap resamples of the IQM and the mean, and of the profiles
 IMPROVEMENT_REPS = 500  # per pair of methods: 240 pairs at 2,000 take about 13 minutes
@@ -25,48 +26,72 @@ PROFILE_TAUS = np.linspace(-0.5, 1.5, 81)  # normalised score thresholds of the 
 SEED = 0  # the bootstraps' generator: the same numbers from the same runs
 
 
-def normalised_scores(per_run: dict[str, dict[str, np.ndarray]], higher_is_better: dict):
-    """``{method: (runs, tasks)}`` of normalised scores, from ``per_run[task][method]`` (the
-    per-run means of the report runs, the same number for every method on a task)."""
-    tasks = list(per_run)
-    methods = list(per_run[tasks[0]])
-    columns = []
-    for task in tasks:
-        means = {m: float(np.mean(per_run[task][m])) for m in methods}
+def anchors(per_run: dict[str, dict[str, np.ndarray]], higher_is_better: dict) -> dict:
+    """Per task, the (worst, best) of the methods' means: the normalisation's 0 and 1."""
+    ends = {}
+    for task, runs in per_run.items():
+        means = [float(np.mean(v)) for v in runs.values()]
         best, worst = (max, min) if higher_is_better[task] else (min, max)
-        best, worst = best(means.values()), worst(means.values())
+        ends[task] = (worst(means), best(means))
+    return ends
+
+
+def normalised_scores(per_run: dict[str, dict[str, np.ndarray]], ends: dict):
+    """``{method: (runs, tasks)}`` of normalised scores, from ``per_run[task][method]`` (the
+    per-run means, the same number for every method on a task) and each task's ``ends``."""
+    columns = []
+    for task, runs in per_run.items():
+        worst, best = ends[task]
         span = (best - worst) or 1.0  # every method's mean alike: each run's offset from it
-        columns.append({m: (per_run[task][m] - worst) / span for m in methods})
-    return {m: np.stack([c[m] for c in columns], axis=1) for m in methods}
+        columns.append({m: (v - worst) / span for m, v in runs.items()})
+    return {m: np.stack([c[m] for c in columns], axis=1) for m in columns[0]}
+
+
+def _estimates(score_dict, func, reps):
+    # rliable's stratified bootstraps draw their indices from numpy's global generator (its
+    # random_state reaches only arch's, which they do not use)
+    np.random.seed(SEED)  # noqa: NPY002
+    return rly.get_interval_estimates(score_dict, func, reps=reps)
+
+
+def _iqm_and_mean(scores: dict, reps: int) -> dict:
+    point, intervals = _estimates(
+        scores, lambda x: np.array([metrics.aggregate_iqm(x), metrics.aggregate_mean(x)]), reps
+    )
+    return {
+        m: {
+            "iqm": float(point[m][0]),
+            "iqm_ci": [float(v) for v in intervals[m][:, 0]],
+            "mean": float(point[m][1]),
+            "mean_ci": [float(v) for v in intervals[m][:, 1]],
+        }
+        for m in scores
+    }
 
 
 def aggregate(
     per_run: dict[str, dict[str, np.ndarray]],
     higher_is_better: dict[str, bool],
+    confirmation: dict[str, dict[str, np.ndarray]] | None = None,
     reps: int = REPS,
     improvement_reps: int = IMPROVEMENT_REPS,
 ) -> dict[str, Any]:
     """IQM and mean with intervals, performance profiles and probabilities of improvement of
     the methods that ran on every task of ``per_run`` (``per_run[task][method]``: per-run
-    means)."""
-    scores = normalised_scores(per_run, higher_is_better)
-
-    def estimates(score_dict, func, reps):
-        # rliable's stratified bootstraps draw their indices from numpy's global generator
-        # (its random_state reaches only arch's, which they do not use)
-        np.random.seed(SEED)  # noqa: NPY002
-        return rly.get_interval_estimates(score_dict, func, reps=reps)
-
-    point, intervals = estimates(
-        scores, lambda x: np.array([metrics.aggregate_iqm(x), metrics.aggregate_mean(x)]), reps
-    )
+    means); with ``confirmation`` (the same for the confirmation block), its IQM and mean too,
+    normalised by ``per_run``'s ends so that the two blocks share one scale."""
+    ends = anchors(per_run, higher_is_better)
+    scores = normalised_scores(per_run, ends)
+    methods = _iqm_and_mean(scores, reps)
+    if confirmation is not None:
+        for m, numbers in _iqm_and_mean(normalised_scores(confirmation, ends), reps).items():
+            methods[m]["confirmation"] = numbers
     # rliable's create_performance_profile, whose bootstrap takes no generator
-    profiles, profile_cis = estimates(
+    profiles, profile_cis = _estimates(
         scores, lambda x: rly.score_distributions(x, PROFILE_TAUS), reps
     )
-    methods = list(scores)
-    pairs = {f"{a},{b}": (scores[a], scores[b]) for a in methods for b in methods if a != b}
-    improvement, improvement_cis = estimates(
+    pairs = {f"{a},{b}": (scores[a], scores[b]) for a in scores for b in scores if a != b}
+    improvement, improvement_cis = _estimates(
         pairs, metrics.probability_of_improvement, improvement_reps
     )
     return {
@@ -74,20 +99,11 @@ def aggregate(
         "normalisation": NORMALISATION,
         "reps": reps,
         "improvement_reps": improvement_reps,
-        "methods": {
-            m: {
-                "iqm": float(point[m][0]),
-                "iqm_ci": [float(v) for v in intervals[m][:, 0]],
-                "mean": float(point[m][1]),
-                "mean_ci": [float(v) for v in intervals[m][:, 1]],
-            }
-            for m in methods
-        },
+        "methods": methods,
         "performance_profiles": {
             "taus": PROFILE_TAUS.tolist(),
             **{
-                m: {"fraction": profiles[m].tolist(), "ci": profile_cis[m].tolist()}
-                for m in methods
+                m: {"fraction": profiles[m].tolist(), "ci": profile_cis[m].tolist()} for m in scores
             },
         },
         "probability_of_improvement": {
@@ -96,9 +112,9 @@ def aggregate(
                     float(improvement[f"{a},{b}"]),
                     [float(v) for v in improvement_cis[f"{a},{b}"][:, 0]],
                 ]
-                for b in methods
+                for b in scores
                 if b != a
             }
-            for a in methods
+            for a in scores
         },
     }

@@ -43,6 +43,21 @@ TOP_CURVES = 4  # methods per task in the learning-curve figure
 BLOCKS = ("report", "confirmation")
 
 
+def _wall_time_text(invocations: list[dict]) -> str:
+    """The wall time of every invocation that ran on the results folder (each resumes the units
+    the earlier ones finished), this one included."""
+    timed = [i["seconds"] for i in invocations if i["seconds"] is not None]
+    text = f"Wall time: {sum(timed) / 60:,.1f} minutes" + (
+        f" over {len(invocations)} invocations (" + ", ".join(f"{s / 60:,.1f}" for s in timed) + ")"
+        if len(invocations) > 1
+        else ""
+    )
+    untimed = len(invocations) - len(timed)
+    if untimed:
+        text += f", and {untimed} killed before recording its time (not counted)"
+    return text + "."
+
+
 def setting_text(setting: dict) -> str:
     def text(value):
         if isinstance(value, dict):
@@ -72,12 +87,11 @@ def _table(task: Task, rows: list[dict]) -> list[str]:
         "|---|---|---|---|---|---|---|---|" + ("---|---|" if confirmed else "") + "---|---|",
     ]
     for r in rows:
-        tied = "yes" if r["tied_with_best"] else "no"
+        tied = _tied_text(r)
         confirmation = ""
         if confirmed:
             c = r["confirmation"]
             verdict = _versus_text(c["vs_best"]) + f" ({c['verdict']})"
-            tied += "" if c["agrees"] else " (not confirmed)"
             confirmation = f" {interval_text(c['auc_mean'], c['auc_ci'])} | {verdict} |"
         lines.append(
             f"| {r['rank']} | {r['title']} | {interval_text(r['auc_mean'], r['auc_ci'])} | "
@@ -89,6 +103,16 @@ def _table(task: Task, rows: list[dict]) -> list[str]:
             + " |"
         )
     return [*lines, ""]
+
+
+def _confirmed(row: dict) -> bool:
+    """The row's verdict against the best holds in the confirmation block (or there is none)."""
+    return "confirmation" not in row or row["confirmation"]["agrees"]
+
+
+def _tied_text(row: dict) -> str:
+    tied = "yes" if row["tied_with_best"] else "no"
+    return tied if _confirmed(row) else f"{tied} (not confirmed)"
 
 
 def _versus_text(vs: dict | None) -> str:
@@ -126,7 +150,7 @@ def online_bases_section(suite: Suite, rows_by_task: dict[str, list[dict]]) -> l
                 f"{r['rank']} of {len(rows)} | "
                 f"{interval_text(r['auc_mean'], r['auc_ci'])} | "
                 f"{interval_text(r['final_mean'], r['final_ci'])} | "
-                f"{'yes' if r['tied_with_best'] else 'no'} | {r['features_at_end']:,.0f} | "
+                f"{_tied_text(r)} | {r['features_at_end']:,.0f} | "
                 f"{1e6 / r['steps_per_second']:.1f} |"
             )
         lines.append("")
@@ -144,6 +168,8 @@ def clustering_standing(suite: Suite, rows_by_task: dict[str, list[dict]]) -> li
             continue
         best_kc = next(r for r in rows if r["family"] == "kernel_clustering")
         tied = "tied with the best" if paper["tied_with_best"] else "worse than the best"
+        if not _confirmed(paper):
+            tied += ", not confirmed by the confirmation block"
         line = (
             f"- {task.title}: the paper's method ranks {paper['rank']} of {len(rows)} "
             f"({interval_text(paper['auc_mean'], paper['auc_ci'])} against "
@@ -245,21 +271,28 @@ def aggregate_section(numbers: dict | None, suite: Suite) -> list[str]:
         return []
     titles = {t.key: t.title for t in suite.tasks}
     ranked = sorted(numbers["methods"].items(), key=lambda kv: -kv[1]["iqm"])
+    confirmed = "confirmation" in ranked[0][1]
+
+    def estimate(m, name):
+        low, high = m[f"{name}_ci"]
+        return f"{m[name]:.2f} [{low:.2f}, {high:.2f}]"
+
     lines = [
         "## One answer across tasks (rliable)\n",
-        f"The methods that ran on every one of {', '.join(titles[t] for t in numbers['tasks'])} "
-        f"(report runs). Normalised score: {numbers['normalisation']}. IQM (the mean of the "
+        f"The methods that ran on every one of {', '.join(titles[t] for t in numbers['tasks'])}. "
+        f"Normalised score: {numbers['normalisation']}. IQM (the mean of the "
         "middle half of all runs' scores) and mean over runs and tasks with stratified "
         f"bootstrap 95% intervals ({numbers['reps']:,} resamples), computed by rliable "
         "(Agarwal et al., NeurIPS 2021); higher is better. P(improves on the next): the "
-        "probability that a run of the method scores above a run of the one below it, averaged "
-        f"over tasks ({numbers['improvement_reps']} resamples for its interval; every pair is "
-        "in BENCHMARK.json).\n",
+        "probability that a report run of the method scores above a report run of the one "
+        f"below it, averaged over tasks ({numbers['improvement_reps']} resamples for its "
+        "interval; every pair is in BENCHMARK.json). The figures show the report block.\n",
         "![aggregate](figures/benchmark_aggregate.png)\n",
         "![performance profiles](figures/benchmark_profiles.png)\n",
         "![probability of improvement](figures/benchmark_improvement.png)\n",
-        "| rank | method | IQM [95% CI] | mean [95% CI] | P(improves on the next) [95% CI] |",
-        "|---|---|---|---|---|",
+        "| rank | method | IQM [95% CI] | mean [95% CI] | P(improves on the next) [95% CI] |"
+        + (" confirmation IQM [95% CI] | confirmation mean [95% CI] |" if confirmed else ""),
+        "|---|---|---|---|---|" + ("---|---|" if confirmed else ""),
     ]
     for rank, (method, m) in enumerate(ranked, 1):
         after = ranked[rank][0] if rank < len(ranked) else None
@@ -268,9 +301,24 @@ def aggregate_section(numbers: dict | None, suite: Suite) -> list[str]:
             p, (low, high) = numbers["probability_of_improvement"][method][after]
             improvement = f"{p:.2f} [{low:.2f}, {high:.2f}]"
         lines.append(
-            f"| {rank} | {suite.method(method).title} | {m['iqm']:.2f} [{m['iqm_ci'][0]:.2f}, "
-            f"{m['iqm_ci'][1]:.2f}] | {m['mean']:.2f} [{m['mean_ci'][0]:.2f}, "
-            f"{m['mean_ci'][1]:.2f}] | {improvement} |"
+            f"| {rank} | {suite.method(method).title} | {estimate(m, 'iqm')} | "
+            f"{estimate(m, 'mean')} | {improvement} |"
+            + (
+                f" {estimate(m['confirmation'], 'iqm')} | {estimate(m['confirmation'], 'mean')} |"
+                if confirmed
+                else ""
+            )
+        )
+    if confirmed:
+        first = ranked[0][0]
+        again = max(numbers["methods"], key=lambda k: numbers["methods"][k]["confirmation"]["iqm"])
+        lines.append(
+            f"\nFirst by IQM: {suite.method(first).title} in the report block; "
+            + (
+                "in the confirmation block too."
+                if again == first
+                else f"{suite.method(again).title} in the confirmation block: the blocks disagree."
+            )
         )
     return [*lines, ""]
 
@@ -280,12 +328,13 @@ def write_report(
     suite: Suite,
     blocks: dict,
     chosen: dict,
-    seconds: float,
+    invocations: list[dict],
     learning_seconds: dict[str, float],
 ) -> Path:
     """``blocks``: the report block's results and the confirmation block's, by (task, method);
-    ``seconds``: this invocation's wall time; ``learning_seconds``: each phase's units'
-    learning time, summed over units (whenever they ran)."""
+    ``invocations``: every invocation that ran on the folder, with its wall time (None: killed
+    before it could say); ``learning_seconds``: each phase's units' learning time, summed over
+    units (whenever they ran)."""
     report_dir.mkdir(parents=True, exist_ok=True)
     protocol = suite.protocol
     results = blocks["report"]
@@ -300,7 +349,7 @@ def write_report(
         window=5,
         title=f"The {TOP_CURVES} best methods per task (report seeds)",
     )
-    numbers = across_tasks(suite, results)
+    numbers = across_tasks(suite, blocks)
     if numbers is not None:
         labels = {m: suite.method(m).title for m in numbers["methods"]}
         figures.aggregate_intervals(numbers, labels, fig_dir / "benchmark_aggregate")
@@ -336,9 +385,8 @@ def write_report(
         f"Written by `okbc benchmark{' --full' if protocol == FULL else ''}` on "
         f"{datetime.now(UTC):%Y-%m-%d %H:%M} UTC: okbc {okbc.__version__}, revision "
         f"`{source_revision()}`, Python {platform.python_version()}, {os.cpu_count()} cores. "
-        f"Learning time, summed over units (minutes): {spent}; this invocation took "
-        f"{seconds / 60:.1f} minutes of wall time (units that an earlier invocation finished "
-        "are kept, not run again). Machine-readable: `BENCHMARK.json`.\n",
+        f"Learning time, summed over units (minutes): {spent}. {_wall_time_text(invocations)} "
+        "Machine-readable: `BENCHMARK.json`.\n",
         *short,
         "## Protocol\n",
         f"- **The same budget for every method**: {suite.budget} settings (step sizes α, or "
@@ -391,7 +439,7 @@ def write_report(
         "protocol": dataclasses.asdict(protocol),
         "seeds": {"tuning": TUNING_SEED, "report": REPORT_SEED, "confirmation": CONFIRMATION_SEED},
         "learning_seconds": learning_seconds,
-        "invocation_seconds": seconds,
+        "invocations": invocations,
         "test": TEST_NAME,
         "rows": [r for rows in rows_by_task.values() for r in rows],
         "sutton_barto_check": check,
@@ -408,12 +456,22 @@ def write_report(
     return path
 
 
-def across_tasks(suite: Suite, results: dict) -> dict | None:
+def across_tasks(suite: Suite, blocks: dict) -> dict | None:
     """rliable's aggregates over the distinct tasks the suite has, for the methods that ran on
-    all of them; None with fewer than two such tasks or methods."""
+    all of them, in the report block and, if there is one, the confirmation block; None with
+    fewer than two such tasks or methods."""
+    results = blocks["report"]
     tasks = [t for t in suite.tasks if t.key in AGGREGATE_TASKS]
     methods = [m.key for m in suite.methods if all((t.key, m.key) in results for t in tasks)]
     if len(tasks) < 2 or len(methods) < 2:
         return None
-    per_run = {t.key: {m: results[t.key, m].per_run_mean() for m in methods} for t in tasks}
-    return aggregate(per_run, {t.key: t.higher_is_better for t in tasks})
+
+    def per_run(block):
+        return {t.key: {m: block[t.key, m].per_run_mean() for m in methods} for t in tasks}
+
+    confirmation = blocks.get("confirmation")
+    return aggregate(
+        per_run(results),
+        {t.key: t.higher_is_better for t in tasks},
+        per_run(confirmation) if confirmation else None,
+    )

@@ -4,14 +4,18 @@
 from __future__ import annotations
 
 import contextlib
+import json
+import math
 import os
 import sys
 import time
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from okbc._io import atomic_write_text, read_json
 from okbc.experiments._pool import worker_pool
 from okbc.experiments.benchmark.protocol import (
     CONFIRMATION_SEED,
@@ -30,7 +34,7 @@ from okbc.experiments.benchmark.report import write_report
 from okbc.experiments.config import Experiment
 from okbc.experiments.progress import say
 from okbc.experiments.results import Results
-from okbc.experiments.runner import COLUMNS, claim_folder, hold_folders
+from okbc.experiments.runner import COLUMNS, claim_folder, hold_folders, source_revision
 from okbc.experiments.statistics import (
     bad_side_bound,
     mean_interval,
@@ -63,17 +67,59 @@ def benchmark(
     suite = suite or Suite(FULL if full else SHORT)
     check_backend(workers, scheduler)
     with hold_folders([out]):
+        previous = read_invocations(out)  # checked before anything is written
         claim_folder(out, "benchmark", suite.definition(), "units")
+        invocations = [*previous, {
+            "started": f"{datetime.now(UTC):%Y-%m-%dT%H:%M:%SZ}",
+            "revision": source_revision(),
+            "seconds": None,  # until it ends: a killed invocation's stays None
+        }]  # fmt: skip
+        atomic_write_text(out / INVOCATIONS, json.dumps(invocations, indent=1) + "\n")
         report_dir = report_dir or out
         workers = workers or os.cpu_count() or 1
         local = scheduler is None and workers > 1
-        # One pool for both phases: its workers keep the kernels they compiled while tuning.
-        with worker_pool(workers) if local else contextlib.nullcontext() as pool:
-            blocks, chosen, learning = _run(suite, out, workers, scheduler, stream, pool)
+        try:
+            # One pool for both phases: its workers keep the kernels they compiled while tuning.
+            with worker_pool(workers) if local else contextlib.nullcontext() as pool:
+                blocks, chosen, learning = _run(suite, out, workers, scheduler, stream, pool)
+        finally:  # an interrupted invocation's time counts too
+            invocations[-1]["seconds"] = time.monotonic() - start
+            atomic_write_text(out / INVOCATIONS, json.dumps(invocations, indent=1) + "\n")
         say(stream, "benchmark: statistics (bootstrap intervals, permutation tests) and figures")
-        path = write_report(report_dir, suite, blocks, chosen, time.monotonic() - start, learning)
+        path = write_report(report_dir, suite, blocks, chosen, invocations, learning)
     say(stream, f"report: {path}\nfigures: {report_dir / 'figures'}")
     return path
+
+
+INVOCATIONS = "invocations.json"  # each invocation's start, revision and wall time
+
+
+def read_invocations(out: Path) -> list[dict[str, Any]]:
+    """The invocations recorded in ``out`` (none before the first), checked: a list of
+    {"started": text, "revision": text, "seconds": a finite number >= 0 or null}."""
+    path = out / INVOCATIONS
+    if not (path.exists() or path.is_symlink()):
+        return []
+    entries = read_json(path)
+    if not isinstance(entries, list):
+        raise ValueError(f"{path}: expected a list of invocations, got {entries!r:.80}")
+    for i, entry in enumerate(entries):
+        seconds = entry.get("seconds") if isinstance(entry, dict) else None
+        if (
+            not isinstance(entry, dict)
+            or set(entry) != {"started", "revision", "seconds"}
+            or not all(isinstance(entry[k], str) for k in ("started", "revision"))
+            or not (
+                seconds is None
+                or (isinstance(seconds, int | float) and not isinstance(seconds, bool)
+                    and math.isfinite(seconds) and seconds >= 0)
+            )
+        ):  # fmt: skip
+            raise ValueError(
+                f"{path}: invocation {i} is {entry!r:.120}; expected started and revision "
+                "(text) and seconds (a finite number >= 0, or null)"
+            )
+    return entries
 
 
 def _run(suite: Suite, out: Path, workers, scheduler, stream, pool) -> tuple[dict, dict, dict]:

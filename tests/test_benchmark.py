@@ -293,6 +293,11 @@ def test_running_again_resumes_and_another_protocol_reuses_the_units_it_shares(t
     assert sorted((out / "runs" / "units").iterdir()) == units
     assert [p.stat().st_mtime_ns for p in units] == stamps  # nothing was run again
     assert report(out)["rows"] == before
+    learning = report(out)["learning_seconds"]  # per phase, per method that ran in it
+    assert set(learning) == {"tuning", "report", "confirmation"}
+    assert set(learning["tuning"]) == {m.key for m in METHODS}
+    assert set(learning["report"]) == {m.key for m in (*METHODS, CHECK)}
+    assert all(s > 0 for phase in learning.values() for s in phase.values())
     invocations = json.loads((out / "runs" / "invocations.json").read_text())
     assert report(out)["invocations"] == invocations and len(invocations) == 2
     assert all(i["seconds"] >= 0 for i in invocations)

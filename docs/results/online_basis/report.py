@@ -173,25 +173,28 @@ def main() -> int:
         f"Written by `docs/results/online_basis/report.py` from `BENCHMARK.json` (revision "
         f"`{data['source_revision']}`) and the ablation sweeps in `docs/results/online_basis/`. "
         f"Statistics: {TEST_NAME}. Development and tuning used tuning seeds only; the report "
-        "seeds were run once, by the benchmark, with the design and its grid frozen.\n",
-        "## Verdict per task (report seeds, the benchmark's protocol)\n",
+        "and confirmation seeds were run once, by the benchmark, with the design and its grid "
+        "frozen.\n",
+        "## Verdict per task (the benchmark's report and confirmation blocks)\n",
         *verdict_lines(data, suite),
         "",
         DESIGN_TEXT.read_text(),
         "## The ablation (tuning seeds)\n",
         "One ingredient changed at a time from the design the benchmark's tuning chose on each "
-        "task, on the benchmark's five tuning runs (seeds spawned from 1000, never reported); "
+        "task, on the first five of the benchmark's tuning runs (seeds spawned from 1000, never "
+        "reported); "
         "five runs detect only large effects, so *not shown different* is not *no effect*.\n",
     ]
     for key in ABLATION_TASKS:
         table, _ = ablation(suite.task(key))
         lines += table
     lines += [
-        "## In the benchmark (report seeds)\n",
+        "## In the benchmark (report and confirmation seeds)\n",
         "The best state clustering, Fourier and tile coding rows of every task, from "
         "`BENCHMARK.json` (every method's row, and the protocol, are in `BENCHMARK.md`).\n",
-        "| task | rank | method | AUC | last 10 | diverged | chosen |",
-        "|---|---|---|---|---|---|---|",
+        "| task | rank | method | AUC | last 10 | diverged | collapsed | confirmation AUC | "
+        "chosen |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for task in suite.tasks:
         for r in benchmark_rows(data, task.key):
@@ -199,7 +202,9 @@ def main() -> int:
                 f"| {task.title} | {r['rank']} | {r['title']} | "
                 f"{interval_text(r['auc_mean'], r['auc_ci'])} | "
                 f"{interval_text(r['final_mean'], r['final_ci'])} | "
-                f"{r['n_diverged']}/{r['n_runs']} | {B.setting_text(r['chosen'])} |"
+                f"{r['n_diverged']}/{r['n_runs']} | {r['collapsed']:.0%} | "
+                f"{interval_text(r['confirmation']['auc_mean'], r['confirmation']['auc_ci'])} | "
+                f"{B.setting_text(r['chosen'])} |"
             )
     curves(data, suite)
     picture = cluster_picture(data)

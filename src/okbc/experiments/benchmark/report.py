@@ -40,7 +40,26 @@ from okbc.experiments.statistics import (
 )
 
 TOP_CURVES = 4  # methods per task in the learning-curve figure
+TOP_COSTS = 3  # methods named for their learning time
 BLOCKS = ("report", "confirmation")
+
+
+def _learning_text(suite: Suite, learning_seconds: dict[str, dict[str, float]]) -> str:
+    """Each phase's learning time and the methods that took the most, summed over units."""
+    phases = {phase: sum(s.values()) for phase, s in learning_seconds.items()}
+    methods: dict[str, float] = {}
+    for seconds in learning_seconds.values():
+        for method, s in seconds.items():
+            methods[method] = methods.get(method, 0.0) + s
+    total = sum(phases.values()) or 1.0
+    most = sorted(methods.items(), key=lambda kv: -kv[1])[:TOP_COSTS]
+    return (
+        "Learning time, summed over units (minutes): "
+        + ", ".join(f"{phase} {s / 60:,.0f}" for phase, s in phases.items())
+        + "; the most: "
+        + ", ".join(f"{suite.method(m).title} {s / 60:,.0f} ({s / total:.0%})" for m, s in most)
+        + "."
+    )
 
 
 def _wall_time_text(invocations: list[dict]) -> str:
@@ -333,8 +352,8 @@ def write_report(
 ) -> Path:
     """``blocks``: the report block's results and the confirmation block's, by (task, method);
     ``invocations``: every invocation that ran on the folder, with its wall time (None: killed
-    before it could say); ``learning_seconds``: each phase's units' learning time, summed over
-    units (whenever they ran)."""
+    before it could say); ``learning_seconds``: each phase's learning time per method, summed
+    over its units (whenever they ran)."""
     report_dir.mkdir(parents=True, exist_ok=True)
     protocol = suite.protocol
     results = blocks["report"]
@@ -356,7 +375,7 @@ def write_report(
         figures.performance_profiles(numbers, labels, fig_dir / "benchmark_profiles")
         figures.improvement_matrix(numbers, labels, fig_dir / "benchmark_improvement")
     check = sutton_barto_record(suite, blocks)
-    spent = ", ".join(f"{phase} {s / 60:,.0f}" for phase, s in learning_seconds.items())
+    spent = _learning_text(suite, learning_seconds)
     short = (
         [
             f"**This is the short benchmark** ({suite.budget} settings per method, "
@@ -385,7 +404,7 @@ def write_report(
         f"Written by `okbc benchmark{' --full' if protocol == FULL else ''}` on "
         f"{datetime.now(UTC):%Y-%m-%d %H:%M} UTC: okbc {okbc.__version__}, revision "
         f"`{source_revision()}`, Python {platform.python_version()}, {os.cpu_count()} cores. "
-        f"Learning time, summed over units (minutes): {spent}. {_wall_time_text(invocations)} "
+        f"{spent} {_wall_time_text(invocations)} "
         "Machine-readable: `BENCHMARK.json`.\n",
         *short,
         "## Protocol\n",

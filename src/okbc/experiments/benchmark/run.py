@@ -125,7 +125,7 @@ def read_invocations(out: Path) -> list[dict[str, Any]]:
 def _run(suite: Suite, out: Path, workers, scheduler, stream, pool) -> tuple[dict, dict, dict]:
     """Tune, choose, and run the chosen settings on the report seeds, then on the
     confirmation seeds: ({"report": results, "confirmation": results}, choices, each phase's
-    learning seconds summed over its units)."""
+    learning seconds per method, summed over its units)."""
     protocol = suite.protocol
     tuning = {
         (t.key, m.key, i): experiment(t, m, s, protocol.tuning_runs, TUNING_SEED, protocol)
@@ -137,7 +137,7 @@ def _run(suite: Suite, out: Path, workers, scheduler, stream, pool) -> tuple[dic
     run_units(units, out, workers, scheduler, stream, "benchmark: tuning", pool)
     say(stream, "benchmark: choosing each method's setting (bootstrap intervals)")
     tuning_results = {k: results_of(exp, out) for k, exp in tuning.items()}
-    learning = {"tuning": sum(r.wall_seconds for r in tuning_results.values())}
+    learning = {"tuning": _per_method({(t, m): r for (t, m, _), r in tuning_results.items()})}
     chosen = {
         (t.key, m.key): choose(suite.task(t.tuned_on or t.key), m, tuning_results, protocol)
         for t, m in suite.pairs()
@@ -160,8 +160,17 @@ def _run(suite: Suite, out: Path, workers, scheduler, stream, pool) -> tuple[dic
         units = [u for exp in experiments.values() for u in units_of(exp)]
         run_units(units, out, workers, scheduler, stream, f"benchmark: {block}", pool)
         blocks[block] = {k: results_of(exp, out) for k, exp in experiments.items()}
-        learning[block] = sum(r.wall_seconds for r in blocks[block].values())
+        learning[block] = _per_method(blocks[block])
     return blocks, chosen, learning
+
+
+def _per_method(results: dict) -> dict[str, float]:
+    """Learning seconds per method, summed over the units of ``results`` (keyed by (task,
+    method, ...)), whenever they ran."""
+    seconds: dict[str, float] = {}
+    for (_, method, *_), result in results.items():
+        seconds[method] = seconds.get(method, 0.0) + result.wall_seconds
+    return seconds
 
 
 def choose(task: Task, m: Method, tuning: dict, protocol: Protocol) -> dict[str, Any]:

@@ -18,6 +18,7 @@ import gymnasium as gym
 import numpy as np
 
 from okbc._io import NestingError, check_depth, parse_json
+from okbc._source import learning_code
 from okbc.agents import LEARNERS, LinearAgent
 from okbc.agents.base import NOT_SETTINGS
 from okbc.bases import BASES
@@ -146,6 +147,11 @@ class Experiment:
         env = gym.make(ENV_IDS[self.task, self.variant], **task)
         basis = BASES[self.basis](**parts["basis"])
         return LEARNERS[self.learner](env, basis, seed=self.run_seed(run), **parts["learner"])
+
+    def learning_code(self) -> str:
+        """The digest of the code its runs' numbers depend on: okbc's learning code, of the
+        bases and learners only its own (:func:`okbc._source.learning_code`)."""
+        return learning_code((BASES[self.basis], LEARNERS[self.learner]))
 
     def resolved_settings(self) -> dict[str, dict[str, Any]]:
         """Every setting the runs use, defaults included: task, basis and learner (as JSON

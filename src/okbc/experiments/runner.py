@@ -48,7 +48,6 @@ from okbc._io import (
     read_text,
     remove_stale_temporaries,
 )
-from okbc._source import learning_code
 from okbc.agents import DivergenceError, LinearAgent
 from okbc.agents.base import RECORD_KEYS
 from okbc.experiments import _pool
@@ -381,7 +380,7 @@ def run_experiments(
 
 def _run_experiments(jobs, workers, stream, name, kept) -> list[dict[str, np.ndarray]]:
     for exp, out in jobs:
-        made_by = {"resolved_settings": exp.resolved_settings(), "code": learning_code()}
+        made_by = {"resolved_settings": exp.resolved_settings(), "code": exp.learning_code()}
         changed = claim_folder(
             Path(out), "experiment", exp.to_dict(), "runs", made_by, "run-*.sha256"
         )

@@ -51,7 +51,6 @@ from typing import Any
 import numpy as np
 
 from okbc._io import atomic_write_text, check_depth, read_bytes, read_json, read_toml
-from okbc._source import learning_code
 from okbc.experiments import _pool
 from okbc.experiments._pool import worker_pool
 from okbc.experiments.config import (
@@ -239,8 +238,9 @@ def _sha256(data: bytes) -> str:
 
 def made_by(unit: Unit) -> dict[str, Any]:
     """What a unit's results depend on beyond its content: the settings it resolves to
-    (defaults included) and the code that learns (:func:`okbc._source.learning_code`)."""
-    return {"resolved_settings": unit.experiment.resolved_settings(), "code": learning_code()}
+    (defaults included) and the code that learns (:meth:`Experiment.learning_code`)."""
+    exp = unit.experiment
+    return {"resolved_settings": exp.resolved_settings(), "code": exp.learning_code()}
 
 
 def _save(out: Path, unit: Unit, text: str) -> None:

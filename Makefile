@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: test reproduce results benchmark online-basis lint bench docs clean
+.PHONY: test reproduce results benchmark online-basis sigma0 reports lint bench docs clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -32,7 +32,7 @@ results: $(VENV)/.installed-test
 
 # The full benchmark behind docs/results/BENCHMARK.md: its first edition (20 report and 5 tuning
 # runs) took about 40 minutes on 2 cores; the second (50 report, 10 tuning, 20 confirmation
-# runs) should take about 2.4 times as long, and resumes the units an earlier run finished.
+# runs) is estimated at about 2 hours, and resumes the units an earlier run finished.
 benchmark: $(VENV)/.installed-test
 	$(BIN)/okbc benchmark --full --out results/benchmark-full --report docs/results
 
@@ -44,6 +44,20 @@ online-basis: $(VENV)/.installed-test
 		$(BIN)/okbc sweep docs/results/online_basis/$$task.toml --out results/ablation-$$task || exit 1; \
 	done
 	$(BIN)/python docs/results/online_basis/report.py
+
+# docs/results/sigma0/: the sweeps behind KernelClustering's default sigma0 (a few minutes on 2
+# cores); their summaries are copied beside the sweep files, and the table choose.py prints is
+# the one its README.md quotes.
+SIGMA0 := mountain_car acrobot
+sigma0: $(VENV)/.installed-test
+	for task in $(SIGMA0); do \
+		$(BIN)/okbc sweep docs/results/sigma0/$$task.toml --out results/sigma0-$$task || exit 1; \
+		cp results/sigma0-$$task/summary.csv docs/results/sigma0/$$task-summary.csv; \
+	done
+	$(BIN)/python docs/results/sigma0/choose.py
+
+# Every committed report, at one revision: the benchmark first, since ONLINE_BASIS reads it.
+reports: benchmark online-basis results sigma0
 
 lint: $(VENV)/.installed-test
 	$(BIN)/ruff check src tests benchmarks

@@ -298,6 +298,17 @@ def test_running_again_resumes_and_another_protocol_reuses_the_units_it_shares(t
     assert set(learning["tuning"]) == {m.key for m in METHODS}
     assert set(learning["report"]) == {m.key for m in (*METHODS, CHECK)}
     assert all(s > 0 for phase in learning.values() for s in phase.values())
+    for method in METHODS:  # every setting's tuning runs counted, not one setting's
+        spent = sum(
+            bench.results_of(
+                bench.experiment(task, method, setting, TINY.tuning_runs, bench.TUNING_SEED, TINY),
+                out / "runs",
+            ).wall_seconds
+            for task in TASKS
+            if task.tuned_on is None
+            for setting in TINY.grid(method)
+        )
+        assert learning["tuning"][method.key] == pytest.approx(spent)
     invocations = json.loads((out / "runs" / "invocations.json").read_text())
     assert report(out)["invocations"] == invocations and len(invocations) == 2
     assert all(i["seconds"] >= 0 for i in invocations)

@@ -66,7 +66,7 @@ def code_of(source: str) -> str:
 # A run's numbers depend on the basis and the learner it names, not on the others beside them:
 # of these packages, a run's code holds the shared modules, and of the rest only those of its
 # basis's and learner's classes and what they import. Their __init__ modules only import and
-# register (tests/test_compile_cache.py checks it); the registry's resolution of a name is
+# register (tests/test_learning_code.py checks it); the registry's resolution of a name is
 # held by the module of the class it resolves to. So adding a basis or a learner, or changing
 # one, keeps every result of the others.
 PER_RUN = {"bases": ("base.py",), "agents": ("base.py", "_kernels.py", "_file.py")}

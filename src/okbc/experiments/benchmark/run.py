@@ -137,7 +137,7 @@ def _run(suite: Suite, out: Path, workers, scheduler, stream, pool) -> tuple[dic
     run_units(units, out, workers, scheduler, stream, "benchmark: tuning", pool)
     say(stream, "benchmark: choosing each method's setting (bootstrap intervals)")
     tuning_results = {k: results_of(exp, out) for k, exp in tuning.items()}
-    learning = {"tuning": _per_method({(t, m): r for (t, m, _), r in tuning_results.items()})}
+    learning = {"tuning": _per_method(tuning_results)}
     chosen = {
         (t.key, m.key): choose(suite.task(t.tuned_on or t.key), m, tuning_results, protocol)
         for t, m in suite.pairs()

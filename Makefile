@@ -30,9 +30,9 @@ reproduce: $(VENV)/.installed-test
 results: $(VENV)/.installed-test
 	$(BIN)/okbc reproduce --full --out results/full --report docs/results
 
-# The full benchmark behind docs/results/BENCHMARK.md: its first edition (20 report and 5 tuning
-# runs) took about 40 minutes on 2 cores; the second (50 report, 10 tuning, 20 confirmation
-# runs) is estimated at about 2 hours, and resumes the units an earlier run finished.
+# The full benchmark behind docs/results/BENCHMARK.md (10 tuning runs per setting, 50 report and
+# 20 confirmation runs per row): 1 h 41 min on 2 cores; it resumes the units an earlier run
+# finished.
 benchmark: $(VENV)/.installed-test
 	$(BIN)/okbc benchmark --full --out results/benchmark-full --report docs/results
 

@@ -54,4 +54,5 @@ nav:
       - The paper reproduced: results/REPORT.md
       - The benchmark: results/BENCHMARK.md
       - okbc's online basis: results/ONLINE_BASIS.md
+      - "The online basis, second attempt": results/online_basis/second-attempt.md
       - The sigma0 sweep: results/sigma0/README.md

@@ -87,8 +87,12 @@ class PlainFourier:
         return w
 
 
-def learn(env, basis, episodes, alpha, lo, high, seed_state, env_seed, gamma=1.0, lam=0.9):
-    """SARSA(lambda), Algorithm 1's order; returns per-episode steps and the final weights."""
+def learn(
+    env, basis, episodes, alpha, lo, high, seed_state, env_seed, gamma=1.0, lam=0.9,
+    alpha_bound=False,
+):  # fmt: skip
+    """SARSA(lambda), Algorithm 1's order; returns per-episode steps and the final weights.
+    With ``alpha_bound``, alpha shrinks to Dabney & Barto's bound before each update."""
     rng = SplitMix64(seed_state)
     width = high - lo
     w = np.zeros(len(basis.scale)) if isinstance(basis, PlainFourier) else np.zeros(0)
@@ -117,6 +121,10 @@ def learn(env, basis, episodes, alpha, lo, high, seed_state, env_seed, gamma=1.0
                 phi, phi_next = basis.features(s), basis.features(s_next)
                 delta = r + gamma * w @ phi_next[:, a_next] - w @ phi[:, a]
             e = gamma * lam * e + phi[:, a]
+            if alpha_bound:
+                following = 0.0 if terminated else gamma * phi_next[:, a_next]
+                slope = np.sum((1.0 if scale is None else scale) * e * (following - phi[:, a]))
+                alpha = min(alpha, 1.0 / abs(slope)) if slope else alpha
             w = w + (alpha * delta) * (1.0 if scale is None else scale) * e
             if terminated or truncated:
                 break

@@ -12,12 +12,15 @@ import numpy as np
 import pytest
 from gymnasium import spaces
 from gymnasium.envs.classic_control import MountainCarEnv
+from hypothesis import given
+from hypothesis import settings as examples
+from hypothesis import strategies as st
 
 import okbc  # noqa: F401
 from okbc.agents import DivergenceError, OnlineLSPI, SarsaLambda, sarsa_lambda
 from okbc.agents import _kernels as K
 from okbc.agents.base import AgentFileError
-from okbc.bases import Fourier, KernelClustering
+from okbc.bases import Fourier, KernelClustering, StateClustering
 from okbc.bases.base import row_list
 
 
@@ -29,6 +32,7 @@ def settings(**overrides):
         epsilon=0.0,
         replacing=False,
         normalize_alpha=False,
+        alpha_bound=False,
         new_weight=0,
         new_weight_scale=0.0,
         cluster_first=True,
@@ -38,15 +42,17 @@ def settings(**overrides):
     return K.make_settings(fields, **{**base, **overrides})
 
 
-def sarsa_update(phi_s, a, w, e, scale, settings, phi_next=None, a_next=-1, reward=0.0):
+def sarsa_update(phi_s, a, w, e, scale, settings, phi_next=None, a_next=-1, reward=0.0,
+                 current_alpha=None):  # fmt: skip
     """SARSA(lambda)'s update kernel on hand-made arrays (terminal when phi_next is None),
     every row active and the features with a trace on the trace list."""
     terminated = phi_next is None
     phi_next = np.zeros_like(phi_s) if terminated else phi_next
     n = phi_s.shape[0]
     every_row, traced = row_list(range(n), n), row_list(np.flatnonzero(e), n)
+    current_alpha = settings["alpha"].copy() if current_alpha is None else current_alpha
     return sarsa_lambda.update(
-        (e, traced), w, scale, phi_s, every_row, a, phi_next, every_row, a_next,
+        (e, traced, current_alpha), w, scale, phi_s, every_row, a, phi_next, every_row, a_next,
         np.zeros(phi_s.shape[1]), False, n, reward, terminated, settings,
     )  # fmt: skip
 
@@ -79,7 +85,7 @@ def fourier_transition(terminated):
     basis = Fourier(order=1)
     basis.bind(spaces.Box(np.zeros(1), np.ones(1), dtype=np.float64), 2)
     w = np.array([0.5, 1.0, -1.0, 2.0])
-    e, traced = np.ones(4), row_list(range(4), 4)
+    e, traced, current_alpha = np.ones(4), row_list(range(4), 4), np.array([0.1])
     s, s_next = np.array([0.0]), np.array([1.0])
     phi_s, active_s = basis.feature_matrix(s)
     record = np.zeros(1, dtype=K.EPISODE_RECORD)
@@ -89,7 +95,7 @@ def fourier_transition(terminated):
         4,
         w,
         basis.step_scale(),
-        (e, traced),
+        (e, traced, current_alpha),
         phi_s,
         active_s,
         np.zeros((4, 2)),
@@ -105,7 +111,7 @@ def fourier_transition(terminated):
         settings(gamma=1.0, lam=0.9, alpha=0.1),
         np.zeros(1, np.uint64),
     )
-    return out, (e, traced), record, episode, basis
+    return out, (e, traced, current_alpha), record, episode, basis
 
 
 def test_termination_does_not_bootstrap():
@@ -118,14 +124,15 @@ def test_termination_does_not_bootstrap():
 
 
 def test_other_steps_bootstrap_and_the_next_episode_clears_the_traces():
-    (a_next, n, delta), (e, traced), _, episode, basis = fourier_transition(terminated=False)
+    (a_next, n, delta), learner, _, episode, basis = fourier_transition(terminated=False)
+    e, traced, _ = learner
     q_next = {0: 0.5 - 1.0, 1: -1.0 - 2.0}  # phi(1) = (cos 0, cos pi) = (1, -1)
     assert a_next == 0  # greedy: Q(s', 0) = -0.5 > Q(s', 1) = -3
     assert delta == pytest.approx(-1.0 + q_next[0] - 1.5)
     assert e.any()
     w = np.zeros(4)
     episode.begin_episode(
-        basis.state, n, w, (e, traced), np.zeros((4, 2)), row_list([], 4), np.zeros(2),
+        basis.state, n, w, learner, np.zeros((4, 2)), row_list([], 4), np.zeros(2),
         np.array([0.5]), settings(), np.zeros(1, np.uint64),
     )  # fmt: skip
     np.testing.assert_array_equal(e, 0.0)
@@ -452,3 +459,84 @@ def test_an_update_reading_q_next_equals_one_that_sums_it_again(learner):
     (d1, w1, a1), (d2, w2, a2) = results
     assert d1 == d2 and np.array_equal(w1, w2)
     assert all(np.array_equal(x, y) for x, y in zip(a1, a2, strict=True))
+
+
+def test_the_alpha_bound_by_hand_lands_on_the_target():
+    """Two features of 1, a terminal reward of 1, alpha 1: the slope is e . (0 - phi) = -2, so
+    alpha becomes 1/2 and Q(s, a) moves from 0 to the target, 1, exactly (alpha 1 would give 2)."""
+    phi_s, w, e, current_alpha = np.ones((2, 1)), np.zeros(2), np.zeros(2), np.array([1.0])
+    s = settings(alpha=1.0, lam=0.0, alpha_bound=True)
+    assert sarsa_update(phi_s, 0, w, e, np.ones(2), s, reward=1.0, current_alpha=current_alpha) == 1
+    assert current_alpha[0] == 0.5
+    assert phi_s[:, 0] @ w == 1.0
+
+
+finite = st.floats(-2.0, 2.0, allow_nan=False)
+
+
+@examples(max_examples=60, deadline=None)
+@given(
+    st.integers(1, 6).flatmap(
+        lambda n: st.tuples(*(st.lists(finite, min_size=n, max_size=n) for _ in range(5)))
+    ),
+    st.floats(0.01, 10.0),
+    st.floats(0.0, 1.0),
+    st.booleans(),
+)
+def test_the_alpha_bound_never_overshoots_and_only_shrinks(arrays, alpha, gamma, terminal):
+    """After a bounded update the same transition's TD error keeps its sign, alpha is
+    min(alpha, 1 / |e' . scale (gamma phi' - phi)|) with the new traces e', and the weights moved
+    by that alpha."""
+    phi, phi_next, w, e, scale = (np.array(x) for x in arrays)
+    scale = np.abs(scale) + 0.1
+    phi_s, phi_next = phi[:, None], None if terminal else phi_next[:, None]
+    s = settings(alpha=alpha, gamma=gamma, lam=0.5, alpha_bound=True)
+    w0, current_alpha = w.copy(), np.array([alpha])
+    delta = sarsa_update(phi_s, 0, w, e.copy(), scale, s, phi_next, 0, 1.0, current_alpha)
+    traces = gamma * 0.5 * e + phi
+    following = np.zeros_like(phi) if terminal else gamma * phi_next[:, 0]
+    slope = np.sum(scale * traces * (following - phi))
+    expected = min(alpha, 1 / abs(slope)) if slope else alpha
+    assert current_alpha[0] == pytest.approx(expected, rel=1e-9)
+    np.testing.assert_allclose(w - w0, current_alpha[0] * delta * scale * traces, atol=1e-12)
+    after = 1.0 + following @ w - phi @ w
+    assert after * delta >= -1e-9 * max(1.0, delta * delta)
+
+
+@pytest.mark.parametrize("basis", ["fourier", "state_clustering"])  # dense traces, a list
+def test_the_alpha_bound_is_the_same_on_both_paths_and_survives_a_file(tmp_path, basis):
+    make = {"fourier": lambda: Fourier(order=2), "state_clustering": StateClustering}[basis]
+
+    def env():
+        return gym.make("okbc/MountainCar-RLGlue-v0", max_steps=400)
+
+    def agent(path):
+        return SarsaLambda(env(), make(), alpha_bound=True, seed=5, path=path)
+
+    compiled, generic, straight = agent("compiled"), agent("generic"), agent("compiled")
+    steps = compiled.learn(episodes=3)["steps"]
+    np.testing.assert_array_equal(steps, generic.learn(episodes=3)["steps"])
+    np.testing.assert_array_equal(compiled.w, generic.w)
+    assert compiled.current_alpha == generic.current_alpha < compiled.alpha == 1.0
+    loaded = SarsaLambda.load(compiled.save(tmp_path / "agent"), env=env())
+    assert loaded.current_alpha == compiled.current_alpha
+    loaded.learn(episodes=1)
+    straight.learn(episodes=4)
+    assert loaded.current_alpha == straight.current_alpha
+    np.testing.assert_array_equal(loaded.w, straight.w)
+
+
+def test_the_alpha_bound_refuses_a_normalized_step_and_a_crafted_alpha(tmp_path):
+    env = gym.make("okbc/MountainCar-RLGlue-v0", max_steps=100)
+    with pytest.raises(ValueError, match="alpha_bound adapts alpha itself"):
+        SarsaLambda(env, Fourier(), alpha_bound=True, normalize_alpha=True)
+    assert not SarsaLambda(env, StateClustering(), alpha_bound=True).normalize_alpha
+    agent = SarsaLambda(env, Fourier(), alpha_bound=True, alpha=0.5, seed=0)
+    path = agent.save(tmp_path / "agent.npz")
+    with np.load(path) as data:
+        arrays = dict(data)
+    for crafted in (0.0, -1.0, 0.75):  # alpha only shrinks from 0.5
+        arrays["learner.current_alpha"] = np.array([crafted])
+        np.savez(path, **arrays)
+        with pytest.raises(AgentFileError, match=r"current_alpha=.* must be in \(0, alpha=0.5\]"):
+            SarsaLambda.load(path)

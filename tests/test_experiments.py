@@ -79,6 +79,7 @@ def test_cli_run_writes_config_records_and_agents(tmp_path, capsys):
         "epsilon": 0.0,
         "traces": "accumulating",
         "normalize_alpha": False,  # KernelClustering's preference
+        "alpha_bound": False,
     }
     assert resolved["task"]["max_steps"] == 300 and resolved["task"]["random_start"] is False
     episodes = rows(out / "episodes.csv")

@@ -25,11 +25,12 @@ def plain_seeds():
     return int(seeds[0].generate_state(1)[0]), int(seeds[1].generate_state(1, dtype=np.uint64)[0])
 
 
-@pytest.mark.parametrize("kind", ["clustering", "fourier"])
+@pytest.mark.parametrize("kind", ["clustering", "fourier", "fourier, alpha bound"])
 def test_plain_reference_matches_okbc(kind):
     env_id, episodes = "MountainCar-v0", 3
     basis = KernelClustering() if kind == "clustering" else Fourier()
-    agent = SarsaLambda(gym.make(env_id), basis, seed=SEED)
+    bound = kind.endswith("alpha bound")
+    agent = SarsaLambda(gym.make(env_id), basis, seed=SEED, alpha_bound=bound)
     ours = agent.learn(episodes=episodes)["steps"]
 
     env = gym.make(env_id)
@@ -41,7 +42,7 @@ def test_plain_reference_matches_okbc(kind):
     )
     env_seed, rng_state = plain_seeds()
     steps, w = plain_sarsa.learn(
-        env, plain_basis, episodes, agent.alpha, lo, high, rng_state, env_seed
+        env, plain_basis, episodes, agent.alpha, lo, high, rng_state, env_seed, alpha_bound=bound
     )
     np.testing.assert_array_equal(steps, ours)
     n = agent.basis.n_features

@@ -96,7 +96,7 @@ def test_each_weight_moves_by_alpha_over_n_tilings():
     np.testing.assert_array_equal(agent.scale, 1 / 8)
     n = agent.basis.n_features
     phi, rows = agent.basis.feature_matrix([0.4, 0.5])
-    learner = (agent.arrays["e"], agent.arrays["traced"])
+    learner = tuple(agent.arrays[name] for name in SarsaLambda.array_names)
     sarsa_lambda.update(
         learner,
         agent.w,

@@ -12,6 +12,16 @@ Per transition (Eqs. 6-7 of the paper), with per-feature step multipliers ``scal
                                                      the two in magnitude, per feature)
     w    += alpha delta scale * e                 (alpha / phi^T phi with normalize_alpha)
 
+With ``alpha_bound``, alpha adapts (Dabney & Barto, "Adaptive Step-Size for Online Temporal
+Difference Learning", AAAI 2012): after the trace update and before the weights',
+
+    alpha = min(alpha, 1 / |sum_f scale_f e_f (gamma phi_f(s', a') - phi_f(s, a))|)
+
+The sum is how the TD error of (s, a) changes per unit of step: delta becomes
+delta (1 + alpha sum), so a larger alpha would overshoot the target (and, with the sum above
+0, amplify the error). alpha only shrinks, from ``alpha`` (Dabney & Barto start at 1), across
+episodes: it is saved with the agent.
+
 Only the features on the trace list (those whose trace is not 0) are updated, in any order:
 each feature's e and w are its own, so the result is the full update's, bit for bit, at the
 cost of the features the episode has touched (traces reach exactly 0 some 7,000 steps after a
@@ -37,14 +47,15 @@ from okbc.agents._kernels import (
 from okbc.agents.base import LinearAgent, resolve_alpha, resolve_normalize_alpha
 from okbc.bases import Basis
 from okbc.bases.base import grow_rows
-from okbc.validation import check_choice, check_in_range
+from okbc.validation import check_bool, check_choice, check_in_range
 
 TRACES = ("accumulating", "replacing")
+BOUND_START = 1.0  # alpha_bound's first alpha unless given one (Dabney & Barto's)
 
 
 @njit(cache=True)
 def begin(arrays, settings):
-    e, traced = arrays
+    e, traced, _ = arrays  # alpha keeps its bound across episodes
     e[:] = 0.0
     traced[0] = 0
 
@@ -52,7 +63,7 @@ def begin(arrays, settings):
 @njit(cache=True)
 def update(arrays, w, scale, phi_s, active_s, a, phi_next, active_next, a_next, q_next,
            q_is_current, n, reward, terminated, settings):  # fmt: skip
-    e, traced = arrays
+    e, traced, current_alpha = arrays
     p = settings[0]
     if terminated:
         target = reward
@@ -62,35 +73,66 @@ def update(arrays, w, scale, phi_s, active_s, a, phi_next, active_next, a_next, 
         )
     delta = target - q_value(phi_s, active_s, w, a)
     decay = p.gamma * p.lam
-    step = step_size(settings, phi_s, active_s, a) * delta
-    if traces_are_dense(traced, n):
-        for f in range(n):
-            learn_feature(e, w, scale, phi_s[f, a], f, decay, step, p.replacing)
+    dense = traces_are_dense(traced, n)
+    if not dense:
+        trace_rows(e, traced, phi_s, active_s, a)
+    if p.alpha_bound:
+        bound_alpha(e, traced, dense, n, scale, phi_s, a, phi_next, a_next, terminated,
+                    current_alpha, p)  # fmt: skip
+        step = current_alpha[0] * delta
+        if dense:
+            for f in range(n):
+                w[f] += step * scale[f] * e[f]
+            return delta
+        k = 1
+        while k <= traced[0]:
+            w[traced[k]] += step * scale[traced[k]] * e[traced[k]]
+            k = untrace(e, traced, k)
         return delta
-    trace_rows(e, traced, phi_s, active_s, a)
+    step = step_size(settings, phi_s, active_s, a) * delta
+    if dense:
+        for f in range(n):
+            e[f] = trace(e[f], phi_s[f, a], decay, p.replacing)
+            w[f] += step * scale[f] * e[f]
+        return delta
     k = 1
     while k <= traced[0]:
         f = traced[k]
-        learn_feature(e, w, scale, phi_s[f, a], f, decay, step, p.replacing)
+        e[f] = trace(e[f], phi_s[f, a], decay, p.replacing)
+        w[f] += step * scale[f] * e[f]
         k = untrace(e, traced, k)
     return delta
 
 
 @njit(cache=True, inline="always")
-def learn_feature(e, w, scale, feature, f, decay, step, replacing):
-    """Feature f's trace and weight (Eq. 7)."""
-    trace = decay * e[f]
+def trace(e_f, feature, decay, replacing):
+    """A feature's new trace (Eq. 7)."""
+    decayed = decay * e_f
     if replacing:
-        e[f] = feature if abs(feature) >= abs(trace) else trace
-    else:
-        e[f] = trace + feature
-    w[f] += step * scale[f] * e[f]
+        return feature if abs(feature) >= abs(decayed) else decayed
+    return decayed + feature
+
+
+@njit(cache=True)
+def bound_alpha(e, traced, dense, n, scale, phi_s, a, phi_next, a_next, terminated,
+                current_alpha, p):  # fmt: skip
+    """Update the traces of every listed feature, then lower ``current_alpha`` to Dabney &
+    Barto's bound (module docstring) if it is above it."""
+    count = n if dense else traced[0]
+    slope = 0.0
+    for k in range(count):
+        f = k if dense else traced[k + 1]
+        e[f] = trace(e[f], phi_s[f, a], p.gamma * p.lam, p.replacing)
+        following = 0.0 if terminated else p.gamma * phi_next[f, a_next]
+        slope += scale[f] * e[f] * (following - phi_s[f, a])
+    if abs(slope) * current_alpha[0] > 1.0:
+        current_alpha[0] = 1.0 / abs(slope)
 
 
 @njit(cache=True)
 def grow(arrays, capacity, settings):
-    e, traced = arrays
-    return grow_rows(e, capacity, 0.0), grow_rows(traced, capacity + 1, 0)
+    e, traced, current_alpha = arrays
+    return grow_rows(e, capacity, 0.0), grow_rows(traced, capacity + 1, 0), current_alpha
 
 
 class SarsaLambda(LinearAgent):
@@ -113,6 +155,9 @@ class SarsaLambda(LinearAgent):
     normalize_alpha : bool or None, default None
         Step alpha / phi(s, a)^T phi(s, a) instead of alpha (normalised LMS); ``None`` takes
         the basis's ``default_normalize_alpha`` (True for StateClustering only).
+    alpha_bound : bool, default False
+        Adapt alpha by Dabney & Barto's bound (module docstring), starting from ``alpha``
+        (``None``: 1.0, theirs); not with ``normalize_alpha``.
     """
 
     name = "sarsa_lambda"
@@ -124,8 +169,9 @@ class SarsaLambda(LinearAgent):
         ("epsilon", np.float64),
         ("replacing", np.bool_),
         ("normalize_alpha", np.bool_),
+        ("alpha_bound", np.bool_),
     )
-    array_names = ("e", "traced")
+    array_names = ("e", "traced", "current_alpha")
     scratch_names = ("traced",)
 
     def __init__(
@@ -138,14 +184,24 @@ class SarsaLambda(LinearAgent):
         epsilon: float = 0.0,
         traces: str = "accumulating",
         normalize_alpha: bool | None = None,
+        alpha_bound: bool = False,
         seed: int | None = None,
         path: str = "auto",
     ) -> None:
-        self.alpha = resolve_alpha(alpha, basis)
+        self.alpha_bound = check_bool("alpha_bound", alpha_bound)
+        bounded_default = alpha_bound and alpha is None
+        self.alpha = BOUND_START if bounded_default else resolve_alpha(alpha, basis)
         self.lam = check_in_range("lam", lam, 0.0, 1.0)
         self.epsilon = check_in_range("epsilon", epsilon, 0.0, 1.0)
         self.traces = check_choice("traces", traces, TRACES)
-        self.normalize_alpha = resolve_normalize_alpha(normalize_alpha, basis)
+        self.normalize_alpha = (
+            False if alpha_bound and normalize_alpha is None
+            else resolve_normalize_alpha(normalize_alpha, basis)
+        )  # fmt: skip
+        if self.alpha_bound and self.normalize_alpha:
+            raise ValueError(
+                "alpha_bound adapts alpha itself: it takes normalize_alpha=False (or None)"
+            )
         super().__init__(env, basis, gamma=gamma, seed=seed, path=path)
 
     def learner_settings(self) -> dict:
@@ -155,7 +211,23 @@ class SarsaLambda(LinearAgent):
             "epsilon": self.epsilon,
             "replacing": self.traces == "replacing",
             "normalize_alpha": self.normalize_alpha,
+            "alpha_bound": self.alpha_bound,
         }
 
     def new_arrays(self, capacity: int) -> dict[str, np.ndarray]:
-        return {"e": np.zeros(capacity), "traced": np.zeros(capacity + 1, dtype=np.int64)}
+        return {
+            "e": np.zeros(capacity),
+            "traced": np.zeros(capacity + 1, dtype=np.int64),
+            "current_alpha": np.array([self.alpha]),
+        }
+
+    def check_arrays(self, arrays: dict[str, np.ndarray]) -> None:
+        current = arrays["current_alpha"][0]
+        if not 0.0 < current <= self.alpha:
+            raise ValueError(f"current_alpha={current!r} must be in (0, alpha={self.alpha}]")
+
+    @property
+    def current_alpha(self) -> float:
+        """The step size the next update uses: ``alpha``, or with ``alpha_bound`` where the
+        bound has brought it."""
+        return float(self.arrays["current_alpha"][0]) if self.alpha_bound else self.alpha

@@ -96,7 +96,7 @@ def learn(
     rng = SplitMix64(seed_state)
     width = high - lo
     w = np.zeros(len(basis.scale)) if isinstance(basis, PlainFourier) else np.zeros(0)
-    scale = basis.scale if isinstance(basis, PlainFourier) else None
+    scale = basis.scale if isinstance(basis, PlainFourier) else 1.0
     steps_per_episode = []
     for episode in range(episodes):
         obs, _ = env.reset(seed=env_seed if episode == 0 else None)
@@ -123,9 +123,9 @@ def learn(
             e = gamma * lam * e + phi[:, a]
             if alpha_bound:
                 following = 0.0 if terminated else gamma * phi_next[:, a_next]
-                slope = np.sum((1.0 if scale is None else scale) * e * (following - phi[:, a]))
+                slope = np.sum(scale * e * (following - phi[:, a]))
                 alpha = min(alpha, 1.0 / abs(slope)) if slope else alpha
-            w = w + (alpha * delta) * (1.0 if scale is None else scale) * e
+            w = w + (alpha * delta) * scale * e
             if terminated or truncated:
                 break
             s, a, phi = s_next, a_next, phi_next

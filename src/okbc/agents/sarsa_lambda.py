@@ -77,7 +77,7 @@ def update(arrays, w, scale, phi_s, active_s, a, phi_next, active_next, a_next, 
     if not dense:
         trace_rows(e, traced, phi_s, active_s, a)
     if p.alpha_bound:
-        bound_alpha(e, traced, dense, n, scale, phi_s, a, phi_next, a_next, terminated,
+        bound_alpha(e, traced, dense, n, scale, phi_s, a, phi_next, a_next, terminated, decay,
                     current_alpha, p)  # fmt: skip
         step = current_alpha[0] * delta
         if dense:
@@ -114,7 +114,7 @@ def trace(e_f, feature, decay, replacing):
 
 
 @njit(cache=True)
-def bound_alpha(e, traced, dense, n, scale, phi_s, a, phi_next, a_next, terminated,
+def bound_alpha(e, traced, dense, n, scale, phi_s, a, phi_next, a_next, terminated, decay,
                 current_alpha, p):  # fmt: skip
     """Update the traces of every listed feature, then lower ``current_alpha`` to Dabney &
     Barto's bound (module docstring) if it is above it."""
@@ -122,7 +122,7 @@ def bound_alpha(e, traced, dense, n, scale, phi_s, a, phi_next, a_next, terminat
     slope = 0.0
     for k in range(count):
         f = k if dense else traced[k + 1]
-        e[f] = trace(e[f], phi_s[f, a], p.gamma * p.lam, p.replacing)
+        e[f] = trace(e[f], phi_s[f, a], decay, p.replacing)
         following = 0.0 if terminated else p.gamma * phi_next[f, a_next]
         slope += scale[f] * e[f] * (following - phi_s[f, a])
     if abs(slope) * current_alpha[0] > 1.0:

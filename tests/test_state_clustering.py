@@ -99,10 +99,35 @@ def test_normalized_features_sum_to_one_and_all_change_when_a_centre_appears():
         np.testing.assert_array_equal(row[f], phi[f])
 
 
-@pytest.mark.parametrize("normalized", [False, True])
-def test_continuous_new_weights_leave_q_unchanged_where_a_centre_is_created(normalized):
+def test_a_prior_mass_adds_to_the_divisor_so_q_falls_to_zero_away_from_the_centres():
+    basis = bound(width=0.1, levels=1, normalized=True, prior_mass=0.5)
+    centres = ([0.2, 0.2], [0.4, 0.2])
+    for c in centres:
+        visit(basis, c)
+    s = np.array([0.3, 0.3])
+    k = np.exp(-np.sum((s - np.array(centres)) ** 2, axis=1) / (2 * 0.1**2))
+    phi = phi_of(basis, s)
+    assert basis.n_centres == 2
+    np.testing.assert_allclose(np.diag(phi[:N_ACTIONS]), k[0] / (0.5 + k.sum()), rtol=1e-14)
+    np.testing.assert_allclose(phi[: basis.n_features].sum(axis=0), k.sum() / (0.5 + k.sum()))
+    for f in range(basis.n_features):  # refresh divides by the same prior
+        row, active = np.zeros_like(phi), np.zeros(len(phi) + 1, dtype=np.int64)
+        sc.refresh(basis.state, f, s, row, active)
+        np.testing.assert_array_equal(row[f], phi[f])
+    far = phi_of(basis, [0.9, 0.9])[: basis.n_features]
+    without_prior = bound(width=0.1, levels=1, normalized=True)
+    for c in centres:
+        visit(without_prior, c)
+    assert far.sum(axis=0).max() < 1e-10  # Q = 0 there, whatever the weights
+    np.testing.assert_allclose(phi_of(without_prior, [0.9, 0.9])[:6].sum(axis=0), 1.0)
+
+
+@pytest.mark.parametrize(("normalized", "prior_mass"), [(False, 0.0), (True, 0.0), (True, 1.0)])
+def test_continuous_new_weights_leave_q_unchanged_where_a_centre_is_created(normalized, prior_mass):
     """The agent's own visit: Q(s, .) before and after a centre is created at s."""
-    basis = StateClustering(width=0.05, levels=1, normalized=normalized, initial_capacity=64)
+    basis = StateClustering(
+        width=0.05, levels=1, normalized=normalized, initial_capacity=64, prior_mass=prior_mass
+    )
     assert basis.new_weight == ("q" if normalized else "zero")
     assert basis.get_params()["new_weight"] == "continuous"
     agent = SarsaLambda(None, basis)
@@ -157,6 +182,10 @@ def test_it_stops_at_max_centres_and_a_learner_limit_counts_features():
         ({"new_weight": "random"}, "new_weight"),
         ({"max_centres": 0}, "max_centres"),
         ({"initial_capacity": 0}, "initial_capacity"),
+        ({"normalized": True, "prior_mass": -0.1}, "prior_mass"),
+        ({"normalized": True, "prior_mass": float("inf")}, "prior_mass"),
+        ({"normalized": True, "prior_mass": "some"}, "prior_mass"),
+        ({"prior_mass": 1.0}, "prior_mass=1.0 needs normalized=True"),
     ],
 )
 def test_bad_parameters_are_refused_naming_them(kwargs, message):

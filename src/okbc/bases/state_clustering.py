@@ -22,6 +22,13 @@ ingredient is an option so that an ablation is a sweep:
 * ``normalized``: features summing to 1 (a partition of unity), so that ``new_weight="q"``
   keeps Q(s, .) unchanged at the state that creates a centre; with raw Gaussians a new centre's
   zero weights keep Q unchanged everywhere;
+* ``prior_mass`` m0 (normalised kernels): a prior of that kernel mass at Q = 0 beside the
+  centres, Q(s, a) = sum_j w_{j,a} K_j(s) / (m0 + sum_j K_j(s)). Far from every centre Q falls
+  to 0, which with rewards below 0 looks better than any visited state (raw kernels' optimism,
+  which Mountain Car needs); where centres cover a state, Q is their weighted mean
+  (normalised kernels' continuity, which Acrobot and Cart-Pole need); the optimism fades as
+  the covering mass grows past m0. With ``new_weight="q"`` a new centre still leaves Q(s, .)
+  unchanged where it is created;
 * the learner's ``normalize_alpha`` (alpha / phi^T phi), which keeps the step stable while the
   features' norm changes as centres appear.
 
@@ -33,6 +40,7 @@ added where every feature is below ``max_similarity`` = ``k_min``, new weights 0
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -65,6 +73,7 @@ CONSTANT_FIELDS = np.dtype(
         ("k_min", np.float64),
         ("eta", np.float64),
         ("normalized", np.bool_),
+        ("prior_mass", np.float64),
         ("max_centres", np.int64),
         ("n_actions", np.int64),
     ]
@@ -85,10 +94,11 @@ def kernel(state, s, j):
 
 @njit(cache=True)
 def normalizer(state, s):
-    """sum_j K_j(s) over the centres in use when normalised (1 if that is 0), else 1."""
+    """prior_mass + sum_j K_j(s) over the centres in use when normalised (1 if that is 0),
+    else 1: the divisor of every feature at s."""
     if not state[CONSTANTS][0].normalized:
         return 1.0
-    total = 0.0
+    total = state[CONSTANTS][0].prior_mass
     for j in range(state[IN_USE][0]):
         total += kernel(state, s, j)
     return total if total > 0.0 else 1.0
@@ -112,7 +122,7 @@ def features(state, n, s, phi, active):
         for j in range(m):
             diff = s[d] - centres[j, d]
             values[j] += diff * diff * inverse_two_variance[level[j], d]
-    total = 0.0
+    total = state[CONSTANTS][0].prior_mass
     for j in range(m):
         values[j] = vecmath.exp(-values[j])
     for j in range(m):
@@ -221,6 +231,9 @@ class StateClustering(UnitBasis):
         then be finite.
     initial_capacity : int >= 1, default 16
         Centres allocated up front; capacity doubles as needed.
+    prior_mass : float >= 0, default 0.0
+        With ``normalized``: the kernel mass of a prior at Q = 0 added to the divisor, so that
+        Q falls to 0 away from the centres (module docstring); 0 is a partition of unity.
     """
 
     default_alpha = 0.25  # the benchmark's choice on Mountain Car, with the step below
@@ -245,6 +258,7 @@ class StateClustering(UnitBasis):
         max_centres: int | None = None,
         state_bounds=None,
         initial_capacity: int = 16,
+        prior_mass: float = 0.0,
     ) -> None:
         super().__init__(state_bounds)
         check_widths("width", width)
@@ -253,6 +267,11 @@ class StateClustering(UnitBasis):
         self.k_min = check_in_range("k_min", k_min, 0.0, 1.0, low_open=True)
         self.eta = check_in_range("eta", eta, 0.0, 1.0, high_open=True)
         self.normalized = check_bool("normalized", normalized)
+        self.prior_mass = check_in_range("prior_mass", prior_mass, 0.0, math.inf, high_open=True)
+        if self.prior_mass and not normalized:
+            raise ValueError(
+                f"prior_mass={prior_mass!r} needs normalized=True: raw kernels have no divisor"
+            )
         self.new_weight_rule = check_choice("new_weight", new_weight, NEW_WEIGHTS)
         # what the agent applies (okbc.agents._kernels.NEW_WEIGHT_CODES)
         continuous = "q" if normalized else "zero"
@@ -272,6 +291,7 @@ class StateClustering(UnitBasis):
         constants["k_min"] = self.k_min
         constants["eta"] = self.eta
         constants["normalized"] = self.normalized
+        constants["prior_mass"] = self.prior_mass
         constants["max_centres"] = self.unit_limit
         constants["n_actions"] = self.n_actions
         self.state = (
@@ -338,6 +358,7 @@ class StateClustering(UnitBasis):
             "max_centres": self.max_centres,
             "state_bounds": None if self.state_bounds is None else self.state_bounds.tolist(),
             "initial_capacity": self.initial_capacity,
+            "prior_mass": self.prior_mass,
         }
 
     def arrays(self) -> dict[str, np.ndarray]:

@@ -60,6 +60,8 @@ METHODS = (
         family="local_gaussians",
     ),
     Method("ifdd", "ifdd", "sarsa_lambda", "iFDD+", {"bins": 5}, {"alpha": [0.1, 0.5]}),
+    # okbc's newest basis with its defaults: untuned, one setting
+    Method("oc", "optimistic_clustering", "true_online_sarsa_lambda", "optimistic", {}, {}),
 )
 CHECK = Method(
     "check", "tile_coding", "sarsa_lambda", "tiles", {"alpha": 0.5}, {}, ("mountain_car",)
@@ -90,7 +92,10 @@ def test_the_criterion_prefers_a_setting_good_on_every_seed():
 
 def test_every_method_has_the_same_budget_and_every_setting_builds():
     suite = Suite(bench.FULL)
-    assert {len(m.settings_grid()) for m in suite.methods} == {suite.budget}
+    assert {len(m.settings_grid()) for m in suite.methods if m.tuned} == {suite.budget}
+    untuned = [m.key for m in suite.methods if not m.tuned]
+    assert untuned == ["oc_true_online"]  # its defaults: one setting, fewer runs, never more
+    assert suite.method("oc_true_online").settings_grid() == [{}]
     for task, method in suite.pairs():
         for setting in method.settings_grid():
             bench.experiment(task, method, setting, 1, bench.TUNING_SEED, bench.FULL)
@@ -145,7 +150,7 @@ def test_the_chosen_setting_has_the_best_bound_of_the_tuning_scores(tiny):
     _, out = tiny
     for row in report(out)["rows"]:
         scores = row["tuning"]["scores"]
-        assert len(scores) == 2
+        assert len(scores) == (2 if row["tuning"]["grid"] else 1)  # an untuned method: one
         assert row["chosen"] == min(scores, key=lambda s: s["bound"])["setting"]
         assert row["tuning"]["seed"] == bench.TUNING_SEED
         assert row["tuning"]["task"] == row["task"]
@@ -341,11 +346,20 @@ def test_the_new_basis_is_compared_with_its_rivals_and_the_verdict_follows(tiny)
     data = report(out)
     rows = {(r["task"], r["method"]): r for r in data["rows"]}
     comparisons = data["new_basis"]["comparisons"]
-    assert {c["task"] for c in comparisons} == {t.key for t in TASKS}
+    for task in TASKS:  # the best row of every other family, once each
+        ranked = [r for r in data["rows"] if r["task"] == task.key]
+        best = {}
+        for r in ranked:
+            best.setdefault(r["family"], r["method"])
+        del best["optimistic_clustering"]
+        mine = [c for c in comparisons if c["task"] == task.key]
+        assert sorted(c["rival"] for c in mine) == sorted(best.values())
+        assert len(best) == 6  # kernel clustering, Fourier, RBF, state clustering, lg, iFDD+
     for c in comparisons:
         ours, rival = rows[c["task"], c["method"]], rows[c["task"], c["rival"]]
-        assert ours["basis"] == "state_clustering" and rival["basis"] == "fourier"
-        assert set(ours["chosen"]) == {"normalized", "levels"}
+        assert ours["basis"] == "optimistic_clustering" and c["method"] == "oc"
+        assert rival["family"] == c["rival_family"] != "optimistic_clustering"
+        assert ours["chosen"] == {}  # untuned: its defaults
         assert c["difference"] == pytest.approx(ours["auc_mean"] - rival["auc_mean"])
         low, high = c["difference_ci"]
         sign = 1 if c["task"].startswith("cartpole") else -1  # +1 where longer is better
@@ -361,7 +375,8 @@ def test_the_new_basis_is_compared_with_its_rivals_and_the_verdict_follows(tiny)
             else "not shown different"
         )  # fmt: skip
         assert c["verdict"] == expected
-    assert "Where okbc's state clustering stands" in (out / "report" / "BENCHMARK.md").read_text()
+    text = (out / "report" / "BENCHMARK.md").read_text()
+    assert "## Where optimistic state clustering (okbc's) stands" in text
 
 
 @pytest.mark.parametrize(
@@ -435,15 +450,17 @@ def test_online_bases_are_side_by_side_each_with_its_best_learner(tiny):
             # a tie the confirmation block does not give again is marked
             assert ("(not confirmed)" in line) == (not best["confirmation"]["agrees"])
             assert best["features_at_end"] > 0
-    # okbc's state clustering is compared with its rivals, never the local Gaussians row
-    assert {c["method"] for c in data["new_basis"]["comparisons"]} == {"sc"}
+    # only okbc's newest basis is compared with the others
+    assert {c["method"] for c in data["new_basis"]["comparisons"]} == {"oc"}
 
 
 def test_a_method_developed_beyond_its_grid_says_so_in_its_row(tiny):
     _, out = tiny
     text = (out / "report" / "BENCHMARK.md").read_text()
     for row in report(out)["rows"]:
-        developed = row["family"] in ("state_clustering", "ifdd", "local_gaussians")
+        developed = row["family"] in (
+            "state_clustering", "optimistic_clustering", "ifdd", "local_gaussians"
+        )  # fmt: skip
         assert (row["development"] is not None) == developed
         line = next(
             x for x in text.splitlines() if x.startswith(f"| {row['rank']} | {row['title']} |")

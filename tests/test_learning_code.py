@@ -31,7 +31,10 @@ def test_a_runs_code_holds_the_shared_modules_its_own_and_what_they_import_only(
         files = relative(_source.learning_files((basis, learner)))
         own = {f"bases/{basis.__module__.rsplit('.', 1)[1]}.py",
                f"agents/{learner.__module__.rsplit('.', 1)[1]}.py"}  # fmt: skip
-        imported = {"bases/tile_coding.py"} if basis is BASES["ifdd"] else set()  # its hash
+        imported = {  # ifdd's hash, the state clustering optimistic clustering configures
+            BASES["ifdd"]: {"bases/tile_coding.py"},
+            BASES["optimistic_clustering"]: {"bases/state_clustering.py"},
+        }.get(basis, set())
         assert files == shared | own | imported, (basis, learner)
     assert "envs/mountain_car.py" in shared and "agents/_kernels.py" in shared
     assert "bases/__init__.py" not in shared and "bases/fourier.py" not in shared

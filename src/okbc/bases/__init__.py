@@ -5,6 +5,7 @@ from okbc.bases.base import Basis, FixedBasis, UnitBasis
 from okbc.bases.fourier import Fourier
 from okbc.bases.ifdd import IFDD
 from okbc.bases.kernel_clustering import KernelClustering
+from okbc.bases.optimistic_clustering import OptimisticClustering
 from okbc.bases.rbf import RBF
 from okbc.bases.state_clustering import StateClustering
 from okbc.bases.tile_coding import TileCoding
@@ -18,6 +19,7 @@ BASES: dict[str, type[Basis]] = {
     StateClustering.name: StateClustering,
     IFDD.name: IFDD,
     AdaptiveTiles.name: AdaptiveTiles,
+    OptimisticClustering.name: OptimisticClustering,
 }
 
 __all__ = [
@@ -29,6 +31,7 @@ __all__ = [
     "FixedBasis",
     "Fourier",
     "KernelClustering",
+    "OptimisticClustering",
     "StateClustering",
     "TileCoding",
     "UnitBasis",

@@ -147,6 +147,12 @@ class Method:
     # another method (state clustering as rlpy's local Gaussians)
     family: str = ""
 
+    @property
+    def tuned(self) -> bool:
+        """Whether it has a grid; without one it runs its basis's and learner's defaults on
+        every task (one setting: its tuning runs only measure it)."""
+        return bool(self.grid)
+
     def __post_init__(self) -> None:
         if not self.family:
             object.__setattr__(self, "family", self.basis)
@@ -184,6 +190,11 @@ GRIDS = {
     "state_clustering": {
         "alpha": [0.0625, 0.125, 0.25, 0.5, 1.0],
         "kernels": [{"normalized": False, "levels": 3}, {"normalized": True, "levels": 1}],
+    },
+    # okbc's second: its step and its prior's mass, around its defaults (0.25 and 2)
+    "optimistic_clustering": {
+        "alpha": [0.0625, 0.125, 0.25, 0.5, 1.0],
+        "prior_mass": [1.0, 2.0],
     },
     # The field's online bases, all with alpha / phi^T phi or one active feature per action.
     # iFDD+'s threshold, in the TD error's units: 0.05 finds conjunctions within episodes (what
@@ -308,6 +319,24 @@ METHODS = (
         _lspi_grid("state_clustering"),
         MOUNTAIN_CAR,
     ),
+    # okbc's second online basis: its defaults everywhere (one setting, chosen in development
+    # on tuning seeds), and tuned per task as every rival is
+    Method(
+        "oc_true_online",
+        "optimistic_clustering",
+        TRUE_ONLINE,
+        "optimistic state clustering (okbc's), true online SARSA(λ), α÷φᵀφ, its defaults",
+        {},
+        {},
+    ),
+    Method(
+        "oc_tuned_true_online",
+        "optimistic_clustering",
+        TRUE_ONLINE,
+        "optimistic state clustering (okbc's), true online SARSA(λ), α÷φᵀφ, tuned",
+        {},
+        GRIDS["optimistic_clustering"],
+    ),
 )
 
 
@@ -371,11 +400,13 @@ METHODS += tuple(
 ONLINE_BASES = {
     "kernel_clustering": "kernel clustering (the paper's)",
     "state_clustering": "state clustering (okbc's)",
+    "optimistic_clustering": "optimistic state clustering (okbc's)",
     **{family: title for _, _, title, _, family in FIELD_BASES},
 }
 
 
-NEW_BASIS = "state_clustering"
+# okbc's newest basis, whose methods the report compares with the best of every other family
+NEW_BASIS = "optimistic_clustering"
 
 
 # Runs that shaped a method beyond its grid, which the report states.
@@ -383,7 +414,8 @@ DEVELOPMENT = (
     "iFDD+'s grid (its two thresholds and 10 bins) and adaptive tile coding's two patience "
     "values were chosen from 214 and 54 development runs with true online SARSA(λ) on seeds "
     "7000-7002, the local Gaussians' two resolutions from 24, state clustering's design "
-    "from about 500 tuning-seed runs (ONLINE_BASIS.md), and online LSPI's relearning window "
+    "from about 500 tuning-seed runs (ONLINE_BASIS.md), optimistic state clustering's design "
+    "and defaults from 1,170 (online_basis/second-attempt.md), and online LSPI's relearning window "
     "(its default, used by every online LSPI row) from about 400 runs with kernel clustering "
     "and 40 with the other online bases on Mountain Car (RL-Glue), on agent seeds 0-15 and "
     "7000-7006, against the grid's runs per method; the verdicts here count only the grid's "
@@ -392,6 +424,7 @@ DEVELOPMENT = (
 # Per method key, else per family: what its row says of that development.
 DEVELOPED = {
     "state_clustering": "its design: about 500 tuning-seed runs",
+    "optimistic_clustering": "its design and defaults: 1,170 tuning-seed runs",
     "ifdd": "its grid: 214 runs",
     "adaptive_tiles": "its grid: 54 runs",
     "local_gaussians": "its grid: 24 runs",
@@ -436,14 +469,14 @@ class Suite:
     check: Method | None = SUTTON_BARTO
 
     def __post_init__(self) -> None:
-        budgets = {m.key: len(self.protocol.grid(m)) for m in self.methods}
+        budgets = {m.key: len(self.protocol.grid(m)) for m in self.methods if m.tuned}
         if len(set(budgets.values())) > 1:
-            raise ValueError(f"every method needs the same tuning budget, got {budgets}")
+            raise ValueError(f"every tuned method needs the same tuning budget, got {budgets}")
 
     @property
     def budget(self) -> int:
-        """Settings tried per method."""
-        return len(self.protocol.grid(self.methods[0]))
+        """Settings tried per tuned method (one, its defaults, per untuned method)."""
+        return len(self.protocol.grid(next(m for m in self.methods if m.tuned)))
 
     def pairs(self, methods=None) -> list[tuple[Task, Method]]:
         """(task, method) for every method that runs on the task."""

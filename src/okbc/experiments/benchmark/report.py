@@ -20,6 +20,7 @@ from okbc.experiments.benchmark.protocol import (
     CONFIRMATION_SEED,
     DEVELOPMENT,
     FULL,
+    NEW_BASIS,
     NOT_RUN,
     ONLINE_BASES,
     PAPER_METHOD,
@@ -208,8 +209,8 @@ def new_basis_section(suite: Suite, verdicts: dict) -> list[str]:
     titles = {t.key: t.title for t in suite.tasks}
     confirmed = "confirmation" in verdicts["comparisons"][0]
     lines = [
-        "## Where okbc's state clustering stands\n",
-        "Its best method per task against the best Fourier and the best tile coding method "
+        f"## Where {ONLINE_BASES[NEW_BASIS]} stands\n",
+        "Each of its methods against the best method of every other family "
         f"(AUC; {TEST_NAME}, Holm over these {len(verdicts['comparisons'])} comparisons in "
         "each block). *Beats it* needs the difference's interval to exclude 0, the adjusted "
         "p < 0.05, and the two methods' own intervals apart"
@@ -219,14 +220,15 @@ def new_basis_section(suite: Suite, verdicts: dict) -> list[str]:
             else "."
         )
         + "\n",
-        "| task | state clustering | rival | rival's AUC | difference [95% CI] | Holm p "
+        "| task | method | AUC | rival | rival's AUC | difference [95% CI] | Holm p "
         "| verdict |"
         + (" confirmation: difference, Holm p, verdict | finding |" if confirmed else ""),
-        "|---|---|---|---|---|---|---|" + ("---|---|" if confirmed else ""),
+        "|---|---|---|---|---|---|---|---|" + ("---|---|" if confirmed else ""),
     ]
     for r in verdicts["comparisons"]:
         line = (
-            f"| {titles[r['task']]} | {interval_text(r['auc'][0], r['auc'][1:])} | "
+            f"| {titles[r['task']]} | {suite.method(r['method']).title} | "
+            f"{interval_text(r['auc'][0], r['auc'][1:])} | "
             f"{suite.method(r['rival']).title} | "
             f"{interval_text(r['rival_auc'][0], r['rival_auc'][1:])} | "
             f"{_difference_text(r)} | {r['p_holm']:.2g} | {r['verdict']} |"

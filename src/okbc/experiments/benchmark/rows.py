@@ -188,36 +188,31 @@ def grid_edges(grid: dict, setting: dict) -> list[str]:
     ]
 
 
-# The issue's goal for okbc's own basis: beat the best Fourier and the best tile coding on these
+# The issue's goal for okbc's newest basis: beat the best method of every other family on these
 GOAL_TASKS = ("mountain_car", "acrobot", "cartpole_rlglue_reward")
 
 
-RIVALS = ("fourier", "tile_coding")
-
-
 def new_basis_verdicts(suite: Suite, blocks: dict, rows_by_task: dict) -> dict[str, Any]:
-    """okbc's state clustering (its best method per task) against the best Fourier and the best
-    tile coding, on the goal's tasks: the difference of per-run means with its interval and
-    permutation p (Holm over the whole family), and whether the two methods' own 95%
-    intervals are apart, in each block; and its first-50 mean on Sutton & Barto's protocol
-    against 178."""
+    """Each method of okbc's newest basis against the best method of every other family, on
+    the goal's tasks: the difference of per-run means with its interval and permutation p
+    (Holm over the whole family), and whether the two methods' own 95% intervals are apart,
+    in each block; and its first-50 mean on Sutton & Barto's protocol against 178."""
     tasks = [t for t in suite.tasks if t.key in GOAL_TASKS]
     pairs = []
     for task in tasks:
-        rows = rows_by_task[task.key]
-        ours = next((r for r in rows if r["family"] == NEW_BASIS), None)
-        if ours is None:
-            continue
-        for rival_basis in RIVALS:
-            rival = next((r for r in rows if r["family"] == rival_basis), None)
-            if rival is not None:
-                pairs.append((task, ours, rival))
+        rows = rows_by_task[task.key]  # best first: a family's first row is its best
+        best = {}
+        for row in rows:
+            if row["family"] != NEW_BASIS:
+                best.setdefault(row["family"], row)
+        for ours in (r for r in rows if r["family"] == NEW_BASIS):
+            pairs.extend((task, ours, rival) for rival in best.values())
     records = [
         {
             "task": task.key,
             "method": ours["method"],
             "rival": rival["method"],
-            "rival_basis": rival["basis"],
+            "rival_family": rival["family"],
             **verdict,
         }
         for (task, ours, rival), verdict in zip(

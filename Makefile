@@ -36,8 +36,9 @@ results: $(VENV)/.installed-test
 benchmark: $(VENV)/.installed-test
 	$(BIN)/okbc benchmark --full --out results/benchmark-full --report docs/results
 
-# docs/results/ONLINE_BASIS.md: the state clustering's ablation on tuning seeds (about a minute
-# on 2 cores) and its benchmark rows; after `make benchmark`.
+# docs/results/ONLINE_BASIS.md: optimistic state clustering's ablation on tuning seeds (360
+# runs, most of them growing thousands of centres on Acrobot and Cart-Pole) and its benchmark
+# rows; after `make benchmark`.
 ABLATIONS := mountain_car acrobot cartpole_rlglue_reward
 online-basis: $(VENV)/.installed-test
 	for task in $(ABLATIONS); do \

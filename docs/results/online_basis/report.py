@@ -1,6 +1,7 @@
-"""Write docs/results/ONLINE_BASIS.md and its figures: okbc's state clustering, its ablation on
-tuning seeds, and its rows in the benchmark (read from the benchmark's folder and
-BENCHMARK.json, through the benchmark's own machinery).
+"""Write docs/results/ONLINE_BASIS.md and its figures: okbc's newest online basis (the
+benchmark's ``NEW_BASIS``, optimistic state clustering), its ablation on tuning seeds, and its
+rows in the benchmark (read from the benchmark's folder and BENCHMARK.json, through the
+benchmark's own machinery).
 
     make benchmark                      # results/benchmark-full and docs/results/BENCHMARK.*
     okbc sweep docs/results/online_basis/mountain_car.toml --out results/ablation-mountain_car
@@ -30,7 +31,10 @@ DOCS = ROOT / "docs" / "results"
 BENCHMARK_FOLDER = ROOT / "results" / "benchmark-full"
 ABLATION_TASKS = ("mountain_car", "acrobot", "cartpole_rlglue_reward")
 DESIGN_TEXT = Path(__file__).with_name("design.md")
-RIVAL_NAMES = {"fourier": "Fourier", "tile_coding": "tile coding"}
+# every family's name in the verdicts
+FAMILY_NAMES = {"fourier": "Fourier", "tile_coding": "tile coding", "rbf": "RBF", **B.ONLINE_BASES}
+# the families whose best rows the report shows beside the new basis's
+SHOWN_FAMILIES = (B.NEW_BASIS, "state_clustering", "fourier", "tile_coding")
 
 
 def ablation(task: B.Task) -> tuple[list[str], list[dict]]:
@@ -87,11 +91,12 @@ def ablation(task: B.Task) -> tuple[list[str], list[dict]]:
 
 
 def benchmark_rows(data: dict, task_key: str) -> list[dict]:
-    """The best state clustering, Fourier and tile coding rows of a task, best first."""
+    """Every row of the new basis on a task, and the best of each other shown family, best
+    first."""
     rows = [r for r in data["rows"] if r["task"] == task_key]
-    picked = []
-    for basis in (B.NEW_BASIS, "fourier", "tile_coding"):
-        row = next((r for r in rows if r["basis"] == basis), None)
+    picked = [r for r in rows if r["family"] == B.NEW_BASIS]
+    for family in SHOWN_FAMILIES[1:]:
+        row = next((r for r in rows if r["family"] == family), None)
         if row is not None:
             picked.append(row)
     return sorted(picked, key=lambda r: r["rank"])
@@ -109,14 +114,18 @@ def curves(data: dict, suite: B.Suite) -> None:
         results,
         DOCS / "figures" / "online_basis_curves",
         window=5,
-        title="State clustering against the best Fourier and tile coding (report seeds)",
+        title="Optimistic state clustering against the best of its rivals (report seeds)",
     )
 
 
-def cluster_picture(data: dict) -> str:
-    """Learn report run 0 of the Mountain Car row again and draw its centres."""
-    row = benchmark_rows(data, "mountain_car")
-    row = next(r for r in row if r["basis"] == B.NEW_BASIS)
+def cluster_picture(data: dict, suite: B.Suite) -> str:
+    """Learn report run 0 of the new basis's Mountain Car row with its defaults again and draw
+    its centres."""
+    row = next(
+        r
+        for r in benchmark_rows(data, "mountain_car")
+        if r["family"] == B.NEW_BASIS and not suite.method(r["method"]).tuned
+    )
     exp = Experiment.from_dict(row["experiment"])
     agent = exp.build(0)
     steps = agent.learn(episodes=exp.episodes)["steps"]
@@ -131,25 +140,41 @@ def cluster_picture(data: dict) -> str:
 
 
 def verdict_lines(data: dict, suite: B.Suite) -> list[str]:
-    """A plain verdict per goal, then the benchmark's own comparison table."""
+    """A plain verdict per goal and method, then the benchmark's own comparison table."""
     verdicts = data["new_basis"]
     lines = []
+    methods = list(dict.fromkeys(v["method"] for v in verdicts["comparisons"]))
     for task_key in B.GOAL_TASKS:
-        mine = [v for v in verdicts["comparisons"] if v["task"] == task_key]
-        # met in both blocks: a verdict the confirmation block does not repeat is no finding
-        met = len(mine) == 2 and all(
-            v["verdict"].startswith("beats") and v.get("agrees", True) for v in mine
-        )
-        against = "; ".join(
-            f"against the best {RIVAL_NAMES[v['rival_basis']]} method "
-            f"({suite.method(v['rival']).title}): {v['verdict']}, {v['difference']:+,.0f} steps "
-            f"[{v['difference_ci'][0]:+,.0f}, {v['difference_ci'][1]:+,.0f}]"
-            for v in mine
-        )
-        lines.append(
-            f"- **{suite.task(task_key).title}: goal {'met' if met else 'not met'}.** "
-            f"{against[0].upper() + against[1:]}."
-        )
+        for method in methods:
+            mine = [
+                v
+                for v in verdicts["comparisons"]
+                if v["task"] == task_key and v["method"] == method
+            ]
+            # met in both blocks: a verdict the confirmation block does not repeat is no finding
+            beaten = [v for v in mine if v["verdict"].startswith("beats") and v.get("agrees", True)]
+            rest = [v for v in mine if v not in beaten]
+            summary = (
+                f"beats the best of all {len(mine)} other families in both blocks"
+                if not rest
+                else f"beats {len(beaten)} of the {len(mine)} other families' best in both blocks; "
+                + "; ".join(
+                    f"against {FAMILY_NAMES[v['rival_family']]} ({suite.method(v['rival']).title})"
+                    f": {v['verdict']}, {v['difference']:+,.0f} "
+                    f"[{v['difference_ci'][0]:+,.0f}, {v['difference_ci'][1]:+,.0f}]"
+                    + (
+                        f", confirmation {v['confirmation']['verdict']}, "
+                        f"{v['confirmation']['difference']:+,.0f}"
+                        if "confirmation" in v
+                        else ""
+                    )
+                    for v in rest
+                )
+            )
+            lines.append(
+                f"- **{suite.task(task_key).title}, {suite.method(method).title}: goal "
+                f"{'met' if mine and not rest else 'not met'}.** {summary}."
+            )
     for sb in verdicts["sutton_barto"]:
         blocks = [block for block in ("report", "confirmation") if block in sb]
         met = "met" if all(sb[block]["below_published"] for block in blocks) else "not met"
@@ -169,7 +194,7 @@ def main() -> int:
     data = json.loads((DOCS / "BENCHMARK.json").read_text())
     suite = B.Suite(B.FULL)
     lines = [
-        "# okbc's online basis: state clustering\n",
+        "# okbc's online basis: optimistic state clustering\n",
         f"Written by `docs/results/online_basis/report.py` from `BENCHMARK.json` (revision "
         f"`{data['source_revision']}`) and the ablation sweeps in `docs/results/online_basis/`. "
         f"Statistics: {TEST_NAME}. Development and tuning used tuning seeds only; the report "
@@ -180,18 +205,18 @@ def main() -> int:
         "",
         DESIGN_TEXT.read_text(),
         "## The ablation (tuning seeds)\n",
-        "One ingredient changed at a time from the design the benchmark's tuning chose on each "
-        "task, on the first five of the benchmark's tuning runs (seeds spawned from 1000, never "
-        "reported); "
-        "five runs detect only large effects, so *not shown different* is not *no effect*.\n",
+        "One ingredient changed at a time from its defaults (the one setting it runs on every "
+        "task), on the benchmark's ten tuning runs (seeds spawned from 1000, never reported); "
+        "ten runs detect only large effects, so *not shown different* is not *no effect*.\n",
     ]
     for key in ABLATION_TASKS:
         table, _ = ablation(suite.task(key))
         lines += table
     lines += [
         "## In the benchmark (report and confirmation seeds)\n",
-        "The best state clustering, Fourier and tile coding rows of every task, from "
-        "`BENCHMARK.json` (every method's row, and the protocol, are in `BENCHMARK.md`).\n",
+        "Optimistic state clustering's rows, with its defaults and tuned, and the best state "
+        "clustering, Fourier and tile coding rows of every task, from `BENCHMARK.json` (every "
+        "method's row, and the protocol, are in `BENCHMARK.md`).\n",
         "| task | rank | method | AUC | last 10 | diverged | collapsed | confirmation AUC | "
         "chosen |",
         "|---|---|---|---|---|---|---|---|---|",
@@ -207,12 +232,11 @@ def main() -> int:
                 f"{B.setting_text(r['chosen'])} |"
             )
     curves(data, suite)
-    picture = cluster_picture(data)
+    picture = cluster_picture(data, suite)
     lines += [
         "",
         "![learning curves](figures/online_basis_curves.png)\n",
-        f"Mountain Car, the chosen design: {picture}; greedy policy behind, 1-σ ellipses, one "
-        "grey per width.\n",
+        f"Mountain Car, its defaults: {picture}; greedy policy behind, 1-σ ellipses.\n",
         "![centres](figures/online_basis_mountain_car.png)\n",
     ]
     (DOCS / "ONLINE_BASIS.md").write_text("\n".join(lines) + "\n")

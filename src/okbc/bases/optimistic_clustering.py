@@ -35,11 +35,11 @@ class OptimisticClustering(StateClustering):
 
     Parameters
     ----------
-    width, levels, k_min, eta, normalized, new_weight, max_centres, state_bounds, \
-initial_capacity, prior_mass
+    width, levels, k_min, eta, normalized, new_weight
         As :class:`~okbc.bases.state_clustering.StateClustering` takes them, with this basis's
-        defaults: width 0.05, one level, k_min 0.8, eta 0, normalised, continuous new weights,
-        no cap, the observation space's bounds, 16 centres up front, prior mass 2.
+        defaults: width 0.05, one level, k_min 0.8, eta 0, normalised, continuous new weights.
+    max_centres, state_bounds, initial_capacity, prior_mass
+        Likewise: no cap, the observation space's bounds, 16 centres up front, prior mass 2.
     """
 
     default_alpha = 0.25  # with alpha / phi^T phi: a quarter of the TD error per update

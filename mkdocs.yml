@@ -32,6 +32,7 @@ markdown_extensions:
       permalink: true
 exclude_docs: |
   results/online_basis/design.md
+  results/online_basis/findings.md
 validation:
   omitted_files: warn
   absolute_links: warn
@@ -53,6 +54,7 @@ nav:
   - Reports:
       - The paper reproduced: results/REPORT.md
       - The benchmark: results/BENCHMARK.md
-      - okbc's online basis: results/ONLINE_BASIS.md
-      - "The online basis, second attempt": results/online_basis/second-attempt.md
+      - "okbc's online basis: optimistic state clustering": results/ONLINE_BASIS.md
+      - "Its development log": results/online_basis/second-attempt.md
+      - "The first attempt: state clustering": results/online_basis/first-attempt.md
       - The sigma0 sweep: results/sigma0/README.md

@@ -235,7 +235,7 @@ def test_it_learns_mountain_car(learner):
 
 def test_the_defaults_are_the_benchmarks_choice_on_mountain_car():
     """The committed benchmark chose these on Mountain Car's tuning seeds (the other tasks chose
-    the normalised regime, documented in docs/results/ONLINE_BASIS.md)."""
+    the normalised regime, documented in docs/results/online_basis/first-attempt.md)."""
     import json
     from pathlib import Path
 

@@ -31,15 +31,17 @@ DOCS = ROOT / "docs" / "results"
 BENCHMARK_FOLDER = ROOT / "results" / "benchmark-full"
 ABLATION_TASKS = ("mountain_car", "acrobot", "cartpole_rlglue_reward")
 DESIGN_TEXT = Path(__file__).with_name("design.md")
-# every family's name in the verdicts
-FAMILY_NAMES = {"fourier": "Fourier", "tile_coding": "tile coding", "rbf": "RBF", **B.ONLINE_BASES}
+# written by hand from this report's numbers, at the same revision
+FINDINGS_TEXT = Path(__file__).with_name("findings.md")
 # the families whose best rows the report shows beside the new basis's
 SHOWN_FAMILIES = (B.NEW_BASIS, "state_clustering", "fourier", "tile_coding")
 
 
-def ablation(task: B.Task) -> tuple[list[str], list[dict]]:
+def ablation(task: B.Task) -> list[str]:
     """The table of one task's ablation sweep: each point against the design (first point)."""
-    sweep, rows = load_sweep_folder(ROOT / "results" / f"ablation-{task.key}")
+    folder = ROOT / "results" / f"ablation-{task.key}"
+    sweep, rows = load_sweep_folder(folder)
+    revision = json.loads((folder / "sweep.json").read_text())["source_revision"]
     # unit_scores lists the units in the sweep's order: each setting's seeds together
     points = [
         (setting, rows[i * sweep.seeds : (i + 1) * sweep.seeds])
@@ -58,12 +60,11 @@ def ablation(task: B.Task) -> tuple[list[str], list[dict]]:
         f"### {task.title}\n",
         f"Design: {B.setting_text({**fixed, **design_setting})}; {len(design_runs)} tuning "
         f"runs per row; {sweep.base['episodes']} episodes; {TEST_NAME}, Holm over the "
-        f"{len(others)} changes.\n",
+        f"{len(others)} changes; run at revision `{revision}`.\n",
         "| change | all episodes (AUC) | last 10 | diverged | centres × actions | vs design "
         "[95% CI], Holm p |",
         "|---|---|---|---|---|---|",
     ]
-    records = []
     for (setting, runs), c, p in zip(
         [(design_setting, design_runs), *others],
         [None, *comparisons],
@@ -86,8 +87,7 @@ def ablation(task: B.Task) -> tuple[list[str], list[dict]]:
             f"{interval_text(*mean_interval(final))} | {diverged}/{len(runs)} | {size:,.0f} | "
             f"{versus} |"
         )
-        records.append({"change": change, "auc": float(auc.mean()), "p_holm": p})
-    return [*lines, ""], records
+    return [*lines, ""]
 
 
 def benchmark_rows(data: dict, task_key: str) -> list[dict]:
@@ -139,11 +139,20 @@ def cluster_picture(data: dict, suite: B.Suite) -> str:
     return f"{agent.basis.n_centres} centres after {exp.episodes} episodes (report run 0)"
 
 
+def difference_text(comparison: dict) -> str:
+    low, high = comparison["difference_ci"]
+    return f"{comparison['difference']:+,.0f} [{low:+,.0f}, {high:+,.0f}]"
+
+
 def verdict_lines(data: dict, suite: B.Suite) -> list[str]:
     """A plain verdict per goal and method, then the benchmark's own comparison table."""
     verdicts = data["new_basis"]
     lines = []
-    methods = list(dict.fromkeys(v["method"] for v in verdicts["comparisons"]))
+    # its defaults first: goal 2 asks for one setting on every task
+    methods = sorted(
+        dict.fromkeys(v["method"] for v in verdicts["comparisons"]),
+        key=lambda m: suite.method(m).tuned,
+    )
     for task_key in B.GOAL_TASKS:
         for method in methods:
             mine = [
@@ -154,28 +163,23 @@ def verdict_lines(data: dict, suite: B.Suite) -> list[str]:
             # met in both blocks: a verdict the confirmation block does not repeat is no finding
             beaten = [v for v in mine if v["verdict"].startswith("beats") and v.get("agrees", True)]
             rest = [v for v in mine if v not in beaten]
-            summary = (
-                f"beats the best of all {len(mine)} other families in both blocks"
-                if not rest
-                else f"beats {len(beaten)} of the {len(mine)} other families' best in both blocks; "
-                + "; ".join(
-                    f"against {FAMILY_NAMES[v['rival_family']]} ({suite.method(v['rival']).title})"
-                    f": {v['verdict']}, {v['difference']:+,.0f} "
-                    f"[{v['difference_ci'][0]:+,.0f}, {v['difference_ci'][1]:+,.0f}]"
-                    + (
-                        f", confirmation {v['confirmation']['verdict']}, "
-                        f"{v['confirmation']['difference']:+,.0f}"
-                        if "confirmation" in v
-                        else ""
-                    )
-                    for v in rest
-                )
-            )
             lines.append(
                 f"- **{suite.task(task_key).title}, {suite.method(method).title}: goal "
-                f"{'met' if mine and not rest else 'not met'}.** {summary}."
+                f"{'met' if mine and not rest else 'not met'}.** It beats the best of "
+                f"{len(beaten)} of the {len(mine)} other families in both blocks"
+                + ("." if not rest else "; not:")
             )
-    for sb in verdicts["sutton_barto"]:
+            lines += [
+                f"    - {suite.method(v['rival']).title}: {v['verdict']}, {difference_text(v)}"
+                + (
+                    f" (confirmation: {v['confirmation']['verdict']}, "
+                    f"{difference_text(v['confirmation'])})"
+                    if "confirmation" in v
+                    else ""
+                )
+                for v in rest
+            ]
+    for sb in sorted(verdicts["sutton_barto"], key=lambda sb: suite.method(sb["method"]).tuned):
         blocks = [block for block in ("report", "confirmation") if block in sb]
         met = "met" if all(sb[block]["below_published"] for block in blocks) else "not met"
         lines.append(
@@ -203,6 +207,7 @@ def main() -> int:
         "## Verdict per task (the benchmark's report and confirmation blocks)\n",
         *verdict_lines(data, suite),
         "",
+        FINDINGS_TEXT.read_text(),
         DESIGN_TEXT.read_text(),
         "## The ablation (tuning seeds)\n",
         "One ingredient changed at a time from its defaults (the one setting it runs on every "
@@ -210,8 +215,7 @@ def main() -> int:
         "ten runs detect only large effects, so *not shown different* is not *no effect*.\n",
     ]
     for key in ABLATION_TASKS:
-        table, _ = ablation(suite.task(key))
-        lines += table
+        lines += ablation(suite.task(key))
     lines += [
         "## In the benchmark (report and confirmation seeds)\n",
         "Optimistic state clustering's rows, with its defaults and tuned, and the best state "
@@ -229,7 +233,7 @@ def main() -> int:
                 f"{interval_text(r['final_mean'], r['final_ci'])} | "
                 f"{r['n_diverged']}/{r['n_runs']} | {r['collapsed']:.0%} | "
                 f"{interval_text(r['confirmation']['auc_mean'], r['confirmation']['auc_ci'])} | "
-                f"{B.setting_text(r['chosen'])} |"
+                f"{B.setting_text(r['chosen']) or 'its defaults'} |"
             )
     curves(data, suite)
     picture = cluster_picture(data, suite)

@@ -185,8 +185,8 @@ GRIDS = {
     "tile_coding": {"alpha": [0.075, 0.15, 0.3, 0.6, 1.2], "n_tiles": [4, 8]},
     "rbf": {"alpha": [0.005, 0.01, 0.02, 0.05, 0.1], "n_centers": [3, 5]},
     # okbc's own basis: its knob is which kernels, each with the levels it was designed with
-    # (docs/results/ONLINE_BASIS.md): raw Gaussians at three resolutions, new centres at 0
-    # (optimistic), or normalised ones at one, new centres at Q (continuous)
+    # (docs/results/online_basis/first-attempt.md): raw Gaussians at three resolutions, new
+    # centres at 0 (optimistic), or normalised ones at one, new centres at Q (continuous)
     "state_clustering": {
         "alpha": [0.0625, 0.125, 0.25, 0.5, 1.0],
         "kernels": [{"normalized": False, "levels": 3}, {"normalized": True, "levels": 1}],

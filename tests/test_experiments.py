@@ -278,6 +278,26 @@ def test_plot_writes_png_and_svg_without_a_display(tmp_path):
     assert (figs / "learning_curves.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_a_saved_figure_is_the_same_bytes_every_time(tmp_path):
+    from matplotlib.figure import Figure
+
+    from okbc import figures
+
+    def draw(base):
+        fig = Figure()
+        ax = fig.subplots()
+        ax.fill_between([0, 1, 2], [0, 1, 0], [1, 2, 1], alpha=0.2)
+        ax.plot([0, 1, 2], [1, 0, 1], label="a line")
+        ax.legend()
+        return figures.save(fig, base)
+
+    first, again = draw(tmp_path / "first"), draw(tmp_path / "again")
+    assert [p.suffix for p in first] == [".png", ".svg"]
+    for a, b in zip(first, again, strict=True):
+        assert a.read_bytes() == b.read_bytes(), a.suffix
+    assert b"<dc:date>" not in first[1].read_bytes()
+
+
 def test_info_lists_tasks_bases_and_settings(capsys):
     assert main(["info"]) == 0
     text = capsys.readouterr().out

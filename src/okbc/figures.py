@@ -8,6 +8,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+from matplotlib import rc_context
 from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
 from matplotlib.patches import Ellipse
@@ -47,8 +48,12 @@ def method_label(result: Results) -> str:
 def save(fig: Figure, base: Path) -> list[Path]:
     base.parent.mkdir(parents=True, exist_ok=True)
     paths = [base.with_suffix(f".{fmt}") for fmt in FORMATS]
-    for path in paths:
-        fig.savefig(path, dpi=150, bbox_inches="tight")
+    # the same figure, the same bytes: a committed figure changes only when its data does (SVG
+    # otherwise stamps the date and draws its element ids at random)
+    with rc_context({"svg.hashsalt": "okbc"}):
+        for path in paths:
+            metadata = {"Date": None} if path.suffix == ".svg" else None
+            fig.savefig(path, dpi=150, bbox_inches="tight", metadata=metadata)
     return paths
 
 
@@ -164,7 +169,7 @@ def mountain_car_clusters(agent_path: Path, base: Path, resolution: int = 160) -
         shades = dict(zip(levels, np.linspace(0.1, 0.6, len(levels)), strict=True))
         for (x, v), (sx, sv) in zip(basis.centres, basis.widths, strict=True):
             ax.add_patch(Ellipse((x, v), 2 * sx, 2 * sv, fill=False, lw=0.6, color=str(shades[sx])))
-        count = f"{len(basis.centres)} centres, {len(shades)} widths"
+        count = f"{len(basis.centres)} centres, {len(shades)} width{'s' * (len(shades) > 1)}"
     else:
         count = f"{basis.n_features} Fourier features"
     for a, name in enumerate(ACTION_NAMES["mountain_car"]):

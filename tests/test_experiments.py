@@ -298,6 +298,33 @@ def test_a_saved_figure_is_the_same_bytes_every_time(tmp_path):
     assert b"<dc:date>" not in first[1].read_bytes()
 
 
+def test_a_method_has_one_colour_in_every_panel(tmp_path):
+    from matplotlib.colors import to_hex
+
+    from okbc import figures
+    from okbc.experiments.results import Results
+
+    def result(task, basis):
+        exp = Experiment.from_dict(
+            {"task": task, "basis": basis, "learner": "sarsa_lambda", "episodes": 3}
+        )
+        return Results(exp, {"steps": np.full((2, 3), 100.0)}, tmp_path, {})
+
+    fig = figures._curve_panels(
+        [
+            result("mountain_car", "fourier"),
+            result("mountain_car", "tile_coding"),
+            result("acrobot", "tile_coding"),  # first in its panel: the cycle would give it C0
+            result("acrobot", "fourier"),
+        ],
+        "steps", "steps", 1, True, "t",
+    )  # fmt: skip
+    colours = [
+        {line.get_label(): to_hex(line.get_color()) for line in ax.get_lines()} for ax in fig.axes
+    ]
+    assert colours[0] == colours[1] and len(set(colours[0].values())) == 2
+
+
 def test_info_lists_tasks_bases_and_settings(capsys):
     assert main(["info"]) == 0
     text = capsys.readouterr().out

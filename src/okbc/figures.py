@@ -8,7 +8,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
-from matplotlib import rc_context
+from matplotlib import colormaps, rc_context
 from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
 from matplotlib.patches import Ellipse
@@ -83,20 +83,26 @@ def _curve_panels(
     axes = fig.subplots(rows, cols, squeeze=False).ravel()
     for ax in axes[len(grouped) :]:
         ax.set_visible(False)
+    # one colour per method in every panel, in the order methods first appear
+    labels = dict.fromkeys(method_label(r) for r in results)
+    palette = [f"C{i}" for i in range(10)] if len(labels) <= 10 else colormaps["tab20"].colors
+    colours = {label: palette[i % len(palette)] for i, label in enumerate(labels)}
     for ax, (panel, group) in zip(axes, grouped.items(), strict=False):
         for result in group:
+            colour = colours[method_label(result)]
             values = result.scored(key)  # a diverged run's steps count as failures
             values = values[np.isfinite(values).all(axis=1)]  # what else a diverged run lacks
             if values.shape[0] == 0:
-                ax.plot([], [], label=f"{method_label(result)}: every run diverged")
+                ax.plot([], [], color=colour, label=f"{method_label(result)}: every run diverged")
                 continue
             mean, low, high = curve_band(smooth(values, window))
             episodes = np.arange(1, mean.shape[0] + 1)
             runs = values.shape[0]
-            (line,) = ax.plot(episodes, mean, lw=1.6, label=f"{method_label(result)} ({runs} runs)")
+            label = f"{method_label(result)} ({runs} runs)"
+            ax.plot(episodes, mean, lw=1.6, color=colour, label=label)
             if log:
                 low = np.maximum(low, mean.min() / 2)  # log axes: > 0
-            ax.fill_between(episodes, low, high, color=line.get_color(), alpha=0.2, lw=0)
+            ax.fill_between(episodes, low, high, color=colour, alpha=0.2, lw=0)
         ax.set_title(panel, fontsize=10)
         ax.set_xlabel("episode")
         ax.set_ylabel(ylabel + (f", {window}-episode moving average" if window > 1 else ""))

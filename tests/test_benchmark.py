@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import json
+import re
 import shlex
 from pathlib import Path
 
@@ -377,6 +378,15 @@ def test_the_new_basis_is_compared_with_its_rivals_and_the_verdict_follows(tiny)
         assert c["verdict"] == expected
     text = (out / "report" / "BENCHMARK.md").read_text()
     assert "## Where optimistic state clustering (okbc's) stands" in text
+    # an untuned method's chosen setting and grid are named, not left blank
+    ranked = [  # its rows in the tasks' rankings (the rliable table has 7 columns, these 12)
+        line
+        for line in text.splitlines()
+        if re.match(r"\| \d+ \| optimistic \|", line) and line.count(" | ") >= 10
+    ]
+    assert len(ranked) == len(TASKS)
+    assert all(line.rsplit(" | ", 1)[1].startswith("its defaults") for line in ranked), ranked
+    assert re.search(r"optimistic: its defaults[;.]", text)
 
 
 @pytest.mark.parametrize(

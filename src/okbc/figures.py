@@ -89,17 +89,17 @@ def _curve_panels(
     colours = {label: palette[i % len(palette)] for i, label in enumerate(labels)}
     for ax, (panel, group) in zip(axes, grouped.items(), strict=False):
         for result in group:
-            colour = colours[method_label(result)]
+            name = method_label(result)
+            colour = colours[name]
             values = result.scored(key)  # a diverged run's steps count as failures
             values = values[np.isfinite(values).all(axis=1)]  # what else a diverged run lacks
             if values.shape[0] == 0:
-                ax.plot([], [], color=colour, label=f"{method_label(result)}: every run diverged")
+                ax.plot([], [], color=colour, label=f"{name}: every run diverged")
                 continue
             mean, low, high = curve_band(smooth(values, window))
             episodes = np.arange(1, mean.shape[0] + 1)
             runs = values.shape[0]
-            label = f"{method_label(result)} ({runs} runs)"
-            ax.plot(episodes, mean, lw=1.6, color=colour, label=label)
+            ax.plot(episodes, mean, lw=1.6, color=colour, label=f"{name} ({runs} runs)")
             if log:
                 low = np.maximum(low, mean.min() / 2)  # log axes: > 0
             ax.fill_between(episodes, low, high, color=colour, alpha=0.2, lw=0)

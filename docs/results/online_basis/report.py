@@ -233,7 +233,7 @@ def main() -> int:
                 f"{interval_text(r['final_mean'], r['final_ci'])} | "
                 f"{r['n_diverged']}/{r['n_runs']} | {r['collapsed']:.0%} | "
                 f"{interval_text(r['confirmation']['auc_mean'], r['confirmation']['auc_ci'])} | "
-                f"{B.setting_text(r['chosen']) or 'its defaults'} |"
+                f"{B.setting_text(r['chosen'])} |"
             )
     curves(data, suite)
     picture = cluster_picture(data, suite)

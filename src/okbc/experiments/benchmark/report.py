@@ -78,11 +78,10 @@ def _wall_time_text(invocations: list[dict]) -> str:
     return text + "."
 
 
-# what the report says for a method with no grid
-UNTUNED = "its defaults"
-
-
 def setting_text(setting: dict) -> str:
+    """``key = value, ...``; an empty setting (an untuned method's grid and choice) is the
+    method's defaults."""
+
     def text(value):
         if isinstance(value, dict):
             return "(" + setting_text(value) + ")"
@@ -90,7 +89,7 @@ def setting_text(setting: dict) -> str:
             return "[" + ", ".join(text(v) for v in value) + "]"
         return str(value)
 
-    return ", ".join(f"{k} = {text(v)}" for k, v in setting.items())
+    return ", ".join(f"{k} = {text(v)}" for k, v in setting.items()) or "its defaults"
 
 
 def _table(task: Task, rows: list[dict]) -> list[str]:
@@ -121,7 +120,7 @@ def _table(task: Task, rows: list[dict]) -> list[str]:
             f"| {r['rank']} | {r['title']} | {interval_text(r['auc_mean'], r['auc_ci'])} | "
             f"{interval_text(r['final_mean'], r['final_ci'])} | {r['n_diverged']}/{r['n_runs']} | "
             f"{r['collapsed']:.0%} | {_versus_text(r['vs_best'])} | {tied} |{confirmation} "
-            f"{r['steps_per_second']:,.0f} | {setting_text(r['chosen']) or UNTUNED}"
+            f"{r['steps_per_second']:,.0f} | {setting_text(r['chosen'])}"
             + "".join(f" (edge: {k})" for k in r["on_grid_edge"])
             + (f" (developed beyond the grid: {r['development']})" if r["development"] else "")
             + " |"
@@ -437,7 +436,7 @@ def write_report(
         "not the bound 0.6) and velocity [-0.07, 0.07]. "
         f"Cart-Pole episodes stop at {CARTPOLE_CAP:,} steps; the other tasks at 10,000.",
         "- **Grids** (every combination): "
-        + "; ".join(f"{m.title}: {setting_text(m.grid) or UNTUNED}" for m in suite.methods)
+        + "; ".join(f"{m.title}: {setting_text(m.grid)}" for m in suite.methods)
         + ". Online LSPI keeps at most 128 features.",
         f"- **Development beyond the grid**: {DEVELOPMENT}.",
         f"- **Not run**: {NOT_RUN}.\n",

@@ -23,6 +23,7 @@ import numpy as np
 from okbc import figures
 from okbc.experiments import benchmark as B
 from okbc.experiments.config import Experiment
+from okbc.experiments.runner import source_revision
 from okbc.experiments.statistics import TEST_NAME, compare, holm, interval_text, mean_interval
 from okbc.experiments.sweep import load_sweep_folder
 
@@ -199,8 +200,9 @@ def main() -> int:
     suite = B.Suite(B.FULL)
     lines = [
         "# okbc's online basis: optimistic state clustering\n",
-        f"Written by `docs/results/online_basis/report.py` from `BENCHMARK.json` (revision "
-        f"`{data['source_revision']}`) and the ablation sweeps in `docs/results/online_basis/`. "
+        f"Written by `docs/results/online_basis/report.py` at revision `{source_revision()}` "
+        f"from `BENCHMARK.json` (revision `{data['source_revision']}`) and the ablation sweeps "
+        "in `docs/results/online_basis/`. "
         f"Statistics: {TEST_NAME}. Development and tuning used tuning seeds only; the report "
         "and confirmation seeds were run once, by the benchmark, with the design and its grid "
         "frozen.\n",

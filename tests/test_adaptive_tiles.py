@@ -180,7 +180,7 @@ def edited(arrays, name, index, value):
         (lambda a: edited(a, "child", 0, 10**6), "children must come after it"),
         (lambda a: edited(a, "split_at", 0, 0.3), "in the middle"),
         (lambda a: edited(a, "block_count", 0, 10), "below patience"),
-        (lambda a: edited(a, "half_count", 0, -1), "counts must be >= 0"),
+        (lambda a: edited(a, "half_count", 0, -1), "counts must be in \\[0, 2\\*\\*53\\]"),
         (lambda a: {**a, "best": a["best"][:-1]}, "of shape"),
     ],
 )

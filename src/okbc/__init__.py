@@ -2,7 +2,8 @@
 
 The kernel-clustering basis of Tziortziotis & Blekas (SETN 2012), the Fourier basis, SARSA(lambda)
 and the paper's three tasks, compiled with numba. ``import okbc`` registers the tasks with
-Gymnasium (see :mod:`okbc.envs`).
+Gymnasium (see :mod:`okbc.envs`). ``okbc.evaluate_policy`` is Stable-Baselines3's, for okbc's
+agents (:func:`okbc.agents.evaluation.evaluate_policy`).
 """
 
 from okbc.envs import register_envs
@@ -10,3 +11,12 @@ from okbc.envs import register_envs
 __version__ = "0.1.0"
 
 register_envs()
+
+
+def __getattr__(name: str):
+    # Imported on first use: ``import okbc`` (which registers the tasks) stays light.
+    if name == "evaluate_policy":
+        from okbc.agents.evaluation import evaluate_policy
+
+        return evaluate_policy
+    raise AttributeError(f"module 'okbc' has no attribute {name!r}")

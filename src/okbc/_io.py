@@ -9,6 +9,7 @@ is a :class:`FileRefusedError` or a ``ValueError`` naming the file, before it is
 from __future__ import annotations
 
 import contextlib
+import errno
 import hashlib
 import json
 import os
@@ -48,15 +49,49 @@ def atomic_open(path: Path, mode: str = "w") -> Iterator[IO]:
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
+        if isinstance(exc, OSError) and exc.filename is None:  # a write's errors name no file
+            raise OSError(exc.errno, exc.strerror, str(path)) from exc
         raise
+
+
+def rewrite_in_place(path: Path, text: str) -> None:
+    """Overwrite ``path`` with ``text`` padded with spaces to the file's length, in the blocks
+    it already has: the way to update a file, written with room to spare, on a full disk
+    (where :func:`atomic_open` cannot create its temporary file). Not atomic: for a few bytes,
+    after an atomic write failed."""
+    data = text.encode()
+    with open(path, "r+b") as f:
+        size = os.fstat(f.fileno()).st_size
+        if len(data) > size:
+            raise OSError(errno.ENOSPC, "no room to rewrite it in place", str(path))
+        f.write(data + b" " * (size - len(data)))
+        f.flush()
+        os.fsync(f.fileno())
 
 
 def atomic_write_text(path: Path, text: str) -> None:
     with atomic_open(path, "w") as f:
         f.write(text)
+
+
+def available_memory() -> int | None:
+    """Bytes this process may still allocate: the kernel's estimate of available memory
+    (``MemAvailable``), or the room left under a cgroup's limit if that is less; None where
+    neither can be read (not Linux)."""
+    known = []
+    with contextlib.suppress(OSError, ValueError, IndexError):
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                known.append(int(line.split()[1]) * 1024)
+    with contextlib.suppress(OSError, ValueError):
+        cgroup = Path("/sys/fs/cgroup")
+        limit = (cgroup / "memory.max").read_text().strip()
+        if limit != "max":
+            known.append(int(limit) - int((cgroup / "memory.current").read_text()))
+    return min(known) if known else None
 
 
 def atomic_savez(path: Path, **arrays) -> None:
@@ -153,8 +188,8 @@ def parse_json(text: str | bytes, what: str) -> Any:
         value = json.loads(text)
     except RecursionError:
         raise NestingError(f"{what} nests lists or tables more than {MAX_DEPTH} deep") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ValueError(f"{what} is not valid JSON ({exc})") from exc
+    except ValueError as exc:  # JSONDecodeError, UnicodeDecodeError, an int of > 4,300 digits
+        raise ValueError(f"{what} is not valid JSON for okbc ({exc})") from exc
     return check_depth(value, what)
 
 
@@ -165,8 +200,8 @@ def parse_toml(text: str, what: str) -> dict[str, Any]:
         value = tomllib.loads(text)
     except RecursionError:
         raise NestingError(f"{what} nests lists or tables more than {MAX_DEPTH} deep") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{what} is not valid TOML ({exc})") from exc
+    except ValueError as exc:  # TOMLDecodeError, an int of more than 4,300 digits
+        raise ValueError(f"{what} is not valid TOML for okbc ({exc})") from exc
     return check_depth(value, what)
 
 
@@ -178,3 +213,39 @@ def read_json(path: str | os.PathLike) -> Any:
 def read_toml(path: str | os.PathLike) -> dict[str, Any]:
     """The TOML file ``path``, read and parsed within okbc's limits."""
     return parse_toml(read_text(path), str(path))
+
+
+class DisplayStream:
+    """A text stream for displays (progress bars and lines) that can never fail the work: the
+    first write or flush that raises (stderr closed, a full disk, ``2>/dev/full``, a closed
+    pipe) drops the display silently, since there is nowhere left to say so, and every later
+    call does nothing."""
+
+    def __init__(self, stream: IO[str]) -> None:
+        self._stream = stream if not isinstance(stream, DisplayStream) else stream._stream
+        self.dropped = False
+
+    def write(self, text: str) -> int:
+        if not self.dropped:
+            try:
+                self._stream.write(text)
+            except (OSError, ValueError, AttributeError):  # closed, or no stderr at all
+                self.dropped = True
+        return len(text)
+
+    def flush(self) -> None:
+        if not self.dropped:
+            try:
+                self._stream.flush()
+            except (OSError, ValueError, AttributeError):
+                self.dropped = True
+
+    def isatty(self) -> bool:
+        try:
+            return not self.dropped and self._stream.isatty()
+        except (OSError, ValueError, AttributeError):
+            return False
+
+    @property
+    def encoding(self) -> str:
+        return getattr(self._stream, "encoding", None) or "utf-8"

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import errno
 import inspect
 import re
 import sys
@@ -12,7 +13,7 @@ from typing import TextIO
 
 # Only what parsing needs is imported here; each command imports the rest (scipy, matplotlib,
 # the runner), so that `okbc --help` and argument errors answer at once.
-from okbc._io import read_toml
+from okbc._io import DisplayStream, read_toml
 from okbc.agents import LEARNERS
 from okbc.bases import BASES
 from okbc.envs import ENV_IDS, RLGLUE_MAX_STEPS, TASKS, VARIANTS
@@ -35,7 +36,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.command(args)
-    except (ValueError, TypeError, OSError, ImportError) as exc:
+    except OSError as exc:
+        full = exc.errno in (errno.ENOSPC, errno.EDQUOT)
+        parser.exit(2, f"okbc: error: {exc}\n" + (DISK_FULL if full else ""))
+    except (ValueError, TypeError, ImportError) as exc:
         parser.exit(2, f"okbc: error: {exc}\n")
     except RuntimeError as exc:
         from okbc.experiments.runner import UnfinishedResultsError
@@ -51,6 +55,11 @@ def main(argv: list[str] | None = None) -> int:
         parser.exit(130, INTERRUPTED)
 
 
+DISK_FULL = (
+    "okbc: every run and unit that finished before the disk filled is kept, and the file "
+    "named above was left as it was; free some space and run the same command again to "
+    "resume\n"
+)
 INTERRUPTED = "okbc: interrupted; finished runs are saved: run the same command again to resume\n"
 
 
@@ -192,7 +201,7 @@ def _quiet(command) -> None:
 
 def _stream(args: argparse.Namespace) -> TextIO | None:
     """Where progress goes: stderr, or nowhere with --quiet."""
-    return None if args.quiet else sys.stderr
+    return None if args.quiet else DisplayStream(sys.stderr)  # a display never fails the work
 
 
 def experiment_from_args(args: argparse.Namespace) -> Experiment:

@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from okbc import _io
-from okbc.bases.base import MAX_ACTIONS, MAX_DIMS
-from okbc.validation import INT64_MAX
+from okbc.bases.base import MAX_ACTIONS, MAX_DIMS, check_spans
+from okbc.validation import INT64_MAX, MAX_COUNT, MemoryLimitError, check_memory, check_numbers
 
 FILE_FORMAT = "okbc.agent/1"
 # meta is a few kB (the env's generator state is the largest part); a .npy header is at most
@@ -115,7 +115,7 @@ class AgentArchive:
                     f"meta field {field!r} must be a {kind.__name__}, got {value!r:.80}"
                 )
         limits = (("n_features", 0, INT64_MAX), ("n_actions", 1, MAX_ACTIONS))
-        for field, low, high in (*limits, ("episodes_done", 0, INT64_MAX)):
+        for field, low, high in (*limits, ("episodes_done", 0, MAX_COUNT)):
             if not low <= meta[field] <= high:
                 raise self.error(
                     f"meta field {field!r} must be in [{low}, {high}], got {meta[field]}"
@@ -125,17 +125,12 @@ class AgentArchive:
                 f"meta lo/high have {len(meta['lo'])} dimensions, more than {MAX_DIMS}"
             )
         try:
-            bounds = np.array([meta["lo"], meta["high"]], dtype=np.float64)
-        except (TypeError, ValueError, OverflowError) as exc:
-            raise self.error(f"meta lo/high are not lists of numbers ({exc})") from exc
-        with np.errstate(over="ignore", invalid="ignore"):
-            ok = (
-                bounds.ndim == 2
-                and bounds.shape[1] >= 1
-                and np.isfinite(bounds[1] - bounds[0]).all()
-            )
-        if not ok or not np.isfinite(bounds).all() or not (bounds[0] < bounds[1]).all():
-            raise self.error(f"meta lo/high must be finite with lo < high, got {bounds}")
+            bounds = check_numbers("meta lo/high", [meta["lo"], meta["high"]])
+            if bounds.ndim != 2 or bounds.shape[1] < 1:
+                raise ValueError(f"they must be two lists of one number per dimension: {bounds}")
+            check_spans("meta lo/high", bounds[0], bounds[1])
+        except (TypeError, ValueError) as exc:
+            raise self.error(f"meta lo/high cannot scale states: {exc}") from None
         basis = meta["basis"]
         if not isinstance(basis.get("name"), str) or not isinstance(basis.get("params"), dict):
             raise self.error("meta field 'basis' must hold a name and params")
@@ -175,6 +170,14 @@ class AgentArchive:
             layout = layout_at(capacity)
         except ValueError as exc:
             raise self.error(str(exc)) from exc
+        try:
+            check_memory(
+                "its arrays",
+                sum(int(np.prod(shape)) * dtype.itemsize for shape, dtype in layout.values()),
+                "it cannot be loaded on this machine",
+            )
+        except MemoryLimitError as exc:
+            raise self.error(str(exc)) from None
         for name, expected in layout.items():
             if headers[name] != expected:
                 (shape, dtype), (got_shape, got_dtype) = expected, headers[name]

@@ -30,6 +30,7 @@ from __future__ import annotations
 import inspect
 import json
 import os
+import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -43,7 +44,7 @@ from numpy.typing import ArrayLike
 from tqdm import tqdm
 
 from okbc import _rng
-from okbc._io import atomic_savez
+from okbc._io import DisplayStream, atomic_savez
 from okbc._warn import warn
 from okbc.agents import _file
 from okbc.agents import _kernels as K
@@ -51,7 +52,7 @@ from okbc.bases import BASES, Basis
 from okbc.bases.base import scale_state
 from okbc.envs import OkbcEnv
 from okbc.envs._base import CompiledTask
-from okbc.validation import check_bool, check_choice, check_in_range, check_int
+from okbc.validation import MAX_COUNT, check_bool, check_choice, check_in_range, check_int
 
 PATHS = ("auto", "compiled", "generic")
 # The longest episode learn() runs unless told otherwise: an env with no time limit of its own
@@ -99,8 +100,9 @@ class LinearAgent:
 
     Parameters shared by every learner
     ----------------------------------
-    env : gymnasium.Env or None
-        1-D Box observations, Discrete actions. ``None`` only when loading for ``predict``.
+    env : gymnasium.Env, str or None
+        1-D Box observations, Discrete actions; a registered id is made with ``gym.make``.
+        ``None`` only when loading for ``predict``.
     basis : okbc.bases.Basis
         The features; a growing basis grows the weights and the learner's arrays with it.
     gamma : float in [0, 1], default 1.0
@@ -126,6 +128,7 @@ class LinearAgent:
         seed: int | None = None,
         path: str = "auto",
     ) -> None:
+        env = resolve_env(env)
         self.basis = check_basis(basis)
         self.gamma = check_in_range("gamma", gamma, 0.0, 1.0)
         self.path = check_choice("path", path, PATHS)
@@ -141,6 +144,7 @@ class LinearAgent:
         self._env_seed = int(seeds[0].generate_state(1)[0])
         self._rng = _rng.new_state(seeds[1])
         self._compiled = None
+        self._predict_rng: np.random.Generator | None = None
         if env is not None:
             observation_space, n_actions = check_spaces(env)
             basis.bind(observation_space, n_actions)
@@ -186,14 +190,17 @@ class LinearAgent:
         return {**params, "seed": self.seed, "path": self.path}
 
     def _allocate(self) -> None:
-        b = self.basis
-        self._episode = K.specialize(b.kernels, self.kernels)
-        cap = b.capacity
+        cap = self.basis.capacity
+        self._buffers(cap)
         self.w = np.zeros(cap)
-        self.scale = b.step_scale()
+        self.scale = self.basis.step_scale()
         self.arrays = self.new_arrays(cap)
-        self._new_features(cap)
-        self._q = np.zeros(b.n_actions)
+
+    def _buffers(self, capacity: int) -> None:
+        """The kernels and the scratch buffers of an agent whose arrays are set elsewhere."""
+        self._episode = K.specialize(self.basis.kernels, self.kernels)
+        self._new_features(capacity)
+        self._q = np.zeros(self.basis.n_actions)
 
     def _new_features(self, capacity: int) -> None:
         """Empty feature buffers: (phi_s, active_s, phi_next, active_next)."""
@@ -238,12 +245,15 @@ class LinearAgent:
 
     def learn(
         self,
-        episodes: int,
+        episodes: int | None = None,
         callback: Callback | None = None,
         max_episode_steps: int | None = MAX_EPISODE_STEPS,
         progress_bar: bool = False,
+        total_timesteps: int | None = None,
     ) -> dict[str, np.ndarray]:
-        """Run up to ``episodes`` learning episodes; returns per-episode arrays.
+        """Run up to ``episodes`` learning episodes, or episodes until ``total_timesteps``
+        steps (Stable-Baselines3's budget: the last episode is cut there, as a truncation);
+        give one of the two. Returns per-episode arrays.
 
         Keys (:data:`RECORD_KEYS`): ``episode`` (counting from 0 over the agent's life),
         ``steps``, ``return``, ``mean_abs_td_error``, ``truncated`` (the episode ended by a
@@ -256,7 +266,20 @@ class LinearAgent:
         that never ends runs for ever. ``progress_bar`` shows a tqdm bar over the episodes, as
         in Stable-Baselines3.
         """
+        if (episodes is None) == (total_timesteps is None):
+            raise TypeError(
+                "learn() takes episodes or total_timesteps, one of the two, got "
+                f"episodes={episodes!r}, total_timesteps={total_timesteps!r}"
+            )
+        if total_timesteps is not None:
+            check_int("total_timesteps", total_timesteps, 1, MAX_COUNT)
+            episodes = total_timesteps  # at most one episode per step
         check_int("episodes", episodes, 1)
+        if self.episodes_done + episodes > MAX_COUNT:
+            raise ValueError(
+                f"this agent has learned {self.episodes_done:,} episodes: {episodes:,} more "
+                f"would pass okbc's limit on every saved count, 2**53 = {MAX_COUNT:,}"
+            )
         if max_episode_steps is not None:
             check_int("max_episode_steps", max_episode_steps, 1)
         if self.env is None:
@@ -264,13 +287,24 @@ class LinearAgent:
         if callback is not None and not callable(callback):
             raise TypeError(f"callback must be callable(record, agent), got {callback!r}")
         check_bool("progress_bar", progress_bar)
-        with tqdm(total=episodes, unit="episode", disable=not progress_bar) as bar:
-            return self._learn(episodes, callback, max_episode_steps, bar)
+        display = DisplayStream(sys.stderr) if progress_bar else None  # never fails learning
+        unit = "episode" if total_timesteps is None else "step"
+        total = episodes if total_timesteps is None else total_timesteps
+        with tqdm(total=total, unit=unit, disable=not progress_bar, file=display) as bar:
+            return self._learn(episodes, callback, max_episode_steps, bar, total_timesteps)
 
-    def _learn(self, episodes, callback, max_episode_steps, bar) -> dict[str, np.ndarray]:
+    def _learn(
+        self, episodes, callback, max_episode_steps, bar, total_timesteps=None
+    ) -> dict[str, np.ndarray]:
         settings = self.settings
         records: dict[str, list] = {k: [] for k in RECORD_KEYS}
+        steps_left = total_timesteps
         for _ in range(episodes):
+            if steps_left is not None:
+                if steps_left <= 0:
+                    break
+                caps = [c for c in (max_episode_steps, steps_left) if c is not None]
+                max_episode_steps = min(caps)
             snapshot = self._snapshot()
             start = time.perf_counter()
             obs = self._reset()
@@ -300,7 +334,9 @@ class LinearAgent:
             self._warn_of_bounds(record[0])
             self.episodes_done += 1
             bar.set_postfix(steps=row["steps"], features=row["basis_size"], refresh=False)
-            bar.update()
+            bar.update(1 if steps_left is None else row["steps"])
+            if steps_left is not None:
+                steps_left -= row["steps"]
             self._warn_of_growth(row["steps"])
             if callback is not None and callback(row, self) is False:
                 break
@@ -500,12 +536,23 @@ class LinearAgent:
         return q
 
     def predict(self, obs: ArrayLike, deterministic: bool = True) -> tuple[int, None]:
-        """The greedy action for ``obs`` (the first of equals), as ``(action, None)``.
+        """The action for ``obs``, as ``(action, None)`` (Stable-Baselines3's signature).
 
-        Stable-Baselines3's signature; the learned policy is greedy, so ``deterministic`` only
-        exists for compatibility and predicting never changes the agent.
+        ``deterministic=True``: the greedy action (the first of equals). ``False``: a sample of
+        the agent's exploration policy as it stands (epsilon-greedy with the learner's current
+        epsilon, ties broken at random), drawn from a generator of its own (seeded by the
+        agent's seed), so that predicting never changes what the agent learns.
         """
-        return int(np.argmax(self.q_values(obs))), None
+        check_bool("deterministic", deterministic)
+        q = self.q_values(obs)
+        if deterministic:
+            return int(np.argmax(q)), None
+        if self._predict_rng is None:
+            self._predict_rng = np.random.default_rng(np.random.SeedSequence(self.seed).spawn(3)[2])
+        epsilon = float(self.kernels.exploration(self._learner, self.settings))
+        if self._predict_rng.random() < epsilon:
+            return int(self._predict_rng.integers(q.shape[0])), None
+        return int(self._predict_rng.choice(np.flatnonzero(q == q.max()))), None
 
     # -- plain-data files ----------------------------------------------------------------------
 
@@ -530,49 +577,60 @@ class LinearAgent:
         atomic_savez(path, meta=np.array(json.dumps(meta)), **self._file_arrays())
         return path
 
-    def _file_arrays(self, basis_state: tuple | None = None, capacity: int | None = None) -> dict:
-        """The arrays a saved file holds, by name: the agent's, or with ``basis_state`` and
-        ``capacity`` those of a fresh agent of that capacity (for :meth:`_file_layout`)."""
-        b = self.basis
-        if basis_state is None:
-            learned, learner = b.arrays(), self.arrays
-            w, scale = self.w, self.scale
-        else:
-            now, b.state = b.state, basis_state  # arrays() names the fields of b.state
-            try:
-                learned = b.arrays()
-            finally:
-                b.state = now
-            learner, w = self.new_arrays(capacity), np.zeros(capacity)
-            scale = w
+    def _file_arrays(self) -> dict:
+        """The arrays a saved file holds, by name."""
         return {
-            **{f"basis.{k}": v for k, v in learned.items()},
-            **{f"learner.{k}": v for k, v in learner.items() if k not in self.scratch_names},
-            "w": w,
-            "scale": scale,
+            **{f"basis.{k}": v for k, v in self.basis.arrays().items()},
+            **{f"learner.{k}": v for k, v in self.arrays.items() if k not in self.scratch_names},
+            "w": self.w,
+            "scale": self.scale,
             "rng": self._rng,
         }
 
     def _file_layout(self) -> Callable[[int], _file.Layout]:
-        """What a saved file of this (fresh, allocated) agent holds at a given capacity: each
-        array's shape and dtype. An axis that doubles with the capacity is a capacity axis;
-        the others are fixed (the state's dimensions, the actions)."""
+        """What a saved file of this (fresh, bound) agent holds at a given capacity: each
+        array's shape and dtype. Each array is probed at two capacities, and only its shape is
+        kept: an axis that doubles with the capacity is a capacity axis, the others are fixed
+        (the state's dimensions, the actions). The learner's arrays are probed at capacities 1
+        and 2, so probing allocates nothing of the size a file may declare (an online LSPI's
+        inverse at 16,384 features is 2 GiB)."""
         b, start = self.basis, self.basis.capacity
-        fresh = self._file_arrays(b.state, start)
+
+        def basis_shapes(state: tuple) -> dict:
+            now, b.state = b.state, state  # arrays() names the fields of b.state
+            try:
+                return {f"basis.{k}": (v.shape, v.dtype) for k, v in b.arrays().items()}
+            finally:
+                b.state = now
+
+        def own_shapes(capacity: int) -> dict:
+            saved = (k for k in self.array_names if k not in self.scratch_names)
+            learner = self.new_arrays(capacity)
+            vector = ((capacity,), np.dtype(np.float64))
+            return {
+                **{f"learner.{k}": (learner[k].shape, learner[k].dtype) for k in saved},
+                "w": vector,
+                "scale": vector,
+                "rng": (self._rng.shape, self._rng.dtype),
+            }
+
         grows = b.max_features > start  # else the capacity never changes: nothing to probe
-        doubled = (
-            self._file_arrays(b.kernels.grow(b.state, 2 * start), 2 * start) if grows else fresh
-        )
+        at_start = basis_shapes(b.state)
+        doubled = basis_shapes(b.kernels.grow(b.state, 2 * start)) if grows else at_start
+        one, two = own_shapes(1), own_shapes(2)
+        # name -> (capacity c, shape and dtype at c, shape at 2 c)
+        probes = {name: (start, at_start[name], doubled[name][0]) for name in at_start}
+        probes.update({name: (1, one[name], two[name][0]) for name in one})
 
         def layout(capacity: int) -> _file.Layout:
             shapes = {}
-            for name, array in fresh.items():
+            for name, (probed, (shape_1, dtype), shape_2) in probes.items():
                 shape = []
-                for n, n2 in zip(array.shape, doubled[name].shape, strict=True):
-                    if n != n2 and n * capacity % start:
+                for n1, n2 in zip(shape_1, shape_2, strict=True):
+                    if n1 != n2 and n1 * capacity % probed:
                         raise ValueError(f"a capacity of {capacity} does not fit array {name!r}")
-                    shape.append(n if n == n2 else n * capacity // start)
-                shapes[name] = (tuple(shape), array.dtype)
+                    shape.append(n1 if n1 == n2 else n1 * capacity // probed)
+                shapes[name] = (tuple(shape), dtype)
             return shapes
 
         return layout
@@ -586,7 +644,7 @@ class LinearAgent:
         """
         from okbc.agents import LEARNERS  # the registry imports this module
 
-        path = Path(path)
+        path, env = Path(path), resolve_env(env)
         with _file.AgentArchive(path) as archive:
             meta = archive.meta()
             learner_cls = LEARNERS.get(meta["learner"])
@@ -635,9 +693,12 @@ class LinearAgent:
                 raise AgentFileError(f"{path}: array {name!r} holds non-finite values")
         if not (arrays["scale"] > 0).all():
             raise AgentFileError(f"{path}: array 'scale' must be positive")
-        agent._allocate()
+        capacity = arrays["w"].shape[0]
+        agent._buffers(capacity)
         agent.w, agent.scale, agent._rng = arrays["w"], arrays["scale"], arrays["rng"]
-        scratch = agent.new_arrays(agent.w.shape[0])
+        # Only a learner with scratch arrays builds a fresh set (its saved ones are small:
+        # online LSPI, whose inverse is not, has none).
+        scratch = agent.new_arrays(capacity) if agent.scratch_names else {}
         agent.arrays = {
             k: scratch[k] if k in agent.scratch_names else arrays[f"learner.{k}"]
             for k in agent.array_names
@@ -682,6 +743,21 @@ def _restore_env_rng(env: gym.Env, state: object, path: Path) -> None:
     except (TypeError, ValueError, KeyError, IndexError, OverflowError) as exc:
         raise AgentFileError(f"{path}: meta env_rng is not a valid {name} state ({exc})") from exc
     env.unwrapped.np_random = np.random.Generator(bit_generator)
+
+
+def resolve_env(env: gym.Env | str | None) -> gym.Env | None:
+    """``env``, made with ``gym.make`` if it is a registered id; a vector env or anything else
+    that is not one ``gymnasium.Env`` is refused, saying what okbc takes."""
+    if isinstance(env, str):
+        return gym.make(env)
+    if isinstance(env, gym.vector.VectorEnv):
+        raise TypeError(
+            f"okbc's agents learn from one environment, not a vector env ({type(env).__name__} "
+            f"of {env.num_envs}): pass gym.make(id) or the id itself"
+        )
+    if env is not None and not all(hasattr(env, n) for n in ("reset", "step", "action_space")):
+        raise TypeError(f"env must be a gymnasium.Env or a registered id, got {env!r:.80}")
+    return env
 
 
 def check_spaces(env: gym.Env) -> tuple[spaces.Box, int]:

@@ -59,7 +59,14 @@ from okbc.agents._kernels import LearnerKernels, q_value
 from okbc.agents.base import LinearAgent
 from okbc.bases import Basis
 from okbc.bases.base import copy_into, grow_rows
-from okbc.validation import check_in_range, check_int
+from okbc.validation import (
+    MAX_SQUARABLE,
+    MIN_SQUARABLE,
+    check_counts,
+    check_in_range,
+    check_int,
+    check_memory,
+)
 
 # The inverse takes 8 n^2 bytes: 2 GiB at 16,384 features.
 MAX_LSPI_FEATURES = 1 << 14
@@ -233,7 +240,7 @@ class OnlineLSPI(LinearAgent):
         Exploration is multiplied by this at every transition (1: constant).
     solve_every : int >= 1, default 20
         Transitions between two solves of the weights (Buşoniu et al.'s K_theta).
-    regularization : float > 0, default 1.0
+    regularization : float in [3e-154, 7e153], default 1.0
         delta of w = (A + delta I)^-1 b; keeps the system solvable before features are seen
         (0.001 left Fourier on Mountain Car stuck at about 1,800 steps per episode).
     window : int in [0, 2^20], default 1000
@@ -281,8 +288,10 @@ class OnlineLSPI(LinearAgent):
         self.epsilon = check_in_range("epsilon", epsilon, 0.0, 1.0)
         self.epsilon_decay = check_in_range("epsilon_decay", epsilon_decay, 0.0, 1.0, low_open=True)
         self.solve_every = check_int("solve_every", solve_every, 1)
+        # A^-1 starts at I / regularization and Sherman-Morrison multiplies its entries
+        # together: their squares must be normal floats.
         self.regularization = check_in_range(
-            "regularization", regularization, 0.0, np.inf, low_open=True, high_open=True
+            "regularization", regularization, MIN_SQUARABLE, MAX_SQUARABLE
         )
         self.window = check_int("window", window, 0, MAX_WINDOW)
         self.relearn_every = check_int("relearn_every", relearn_every, 1)
@@ -303,6 +312,10 @@ class OnlineLSPI(LinearAgent):
         }
 
     def new_arrays(self, capacity: int) -> dict[str, np.ndarray]:
+        check_memory(
+            f"online LSPI's inverse at {capacity:,} features", 8 * capacity**2,
+            "choose a smaller basis or max_features",
+        )  # fmt: skip
         return {
             "inverse": np.eye(capacity) / self.regularization,
             "b": np.zeros(capacity),
@@ -316,8 +329,7 @@ class OnlineLSPI(LinearAgent):
         }
 
     def check_arrays(self, arrays: dict[str, np.ndarray]) -> None:
-        if arrays["transitions"][0] < 0:
-            raise ValueError(f"transitions={arrays['transitions'][0]} must be >= 0")
+        check_counts("transitions", arrays["transitions"])
         actions = arrays["window_actions"]
         bad = (actions < 0) | (actions >= self.basis.n_actions)
         if bad.any():

@@ -34,7 +34,7 @@ import numpy as np
 
 from okbc._jit import njit
 from okbc.bases.base import MAX_FEATURES, BasisKernels, UnitBasis, fixed_adapt, grow_rows, list_row
-from okbc.validation import check_int
+from okbc.validation import MAX_COUNT, check_int
 
 MAX_DEPTH = 30  # halvings per dimension: 2^-30 of a range is below float32's resolution
 # The kernels receive the state as a plain tuple, read through these indices. The tree (SPLIT_DIM
@@ -388,9 +388,11 @@ class AdaptiveTiles(UnitBasis):
             (arrays["block_count"][:m] < 0).any()
             or (arrays["block_count"][:m] >= self.patience).any()
             or (arrays["half_count"][:m] < 0).any()
+            or (arrays["half_count"][:m] > MAX_COUNT).any()
         ):
             raise ValueError(
-                f"AdaptiveTiles counts must be >= 0, a block's below patience={self.patience}"
+                "AdaptiveTiles counts must be in [0, 2**53], a block's below "
+                f"patience={self.patience}"
             )
         state = list(self.state)
         for name, index in LEARNED.items():

@@ -38,6 +38,7 @@ from gymnasium import spaces
 
 from okbc._jit import njit
 from okbc._warn import warn
+from okbc.validation import MAX_SQUARABLE, MIN_SQUARABLE, check_numbers
 
 # The most features a basis may have: a learner keeps several float64 arrays of this length
 # (weights, traces, step sizes, features per action), so 4M features already take ~300 MB.
@@ -279,17 +280,13 @@ class UnitBasis(Basis):
 
 # The widths a Gaussian kernel may have: the kernels divide by the squared width, which must be
 # a normal float (so is its reciprocal) for the distance to mean anything.
-MIN_WIDTH = float(np.sqrt(np.finfo(np.float64).tiny)) * 2
-MAX_WIDTH = float(np.sqrt(np.finfo(np.float64).max)) / 2
+MIN_WIDTH, MAX_WIDTH = MIN_SQUARABLE, MAX_SQUARABLE
 
 
 def check_widths(name: str, value) -> None:
     """A positive number, or a sequence of them (one per state dimension), each in
-    [:data:`MIN_WIDTH`, :data:`MAX_WIDTH`], or a ValueError."""
-    try:
-        widths = np.atleast_1d(np.asarray(value, dtype=np.float64))
-    except (TypeError, ValueError, OverflowError):
-        widths = np.array([np.nan])
+    [:data:`MIN_WIDTH`, :data:`MAX_WIDTH`], or a ValueError (a TypeError for text)."""
+    widths = np.atleast_1d(check_numbers(name, value))
     if widths.ndim != 1 or not widths.size or not np.all(np.isfinite(widths) & (widths > 0)):
         raise ValueError(f"{name} must be a positive number or a list of them, got {value!r:.80}")
     if not np.all((widths >= MIN_WIDTH) & (widths <= MAX_WIDTH)):
@@ -312,24 +309,32 @@ def widths_param(value: float | list[float]) -> float | list[float]:
 
 
 def check_state_bounds(state_bounds) -> np.ndarray:
-    try:
-        bounds = np.array(state_bounds, dtype=np.float64)
-    except (TypeError, ValueError, OverflowError):
-        bounds = None
-    if bounds is None or bounds.ndim != 2 or bounds.shape[1] != 2 or bounds.shape[0] == 0:
+    bounds = check_numbers("state_bounds", state_bounds)
+    if bounds.ndim != 2 or bounds.shape[1] != 2 or bounds.shape[0] == 0:
         raise ValueError(
             "state_bounds must be a sequence of (low, high) pairs, one per state dimension, "
-            f"got {state_bounds!r}"
+            f"got {state_bounds!r:.200}"
         )
-    with np.errstate(over="ignore"):
-        span = bounds[:, 1] - bounds[:, 0]
-    valid = np.isfinite(bounds).all(axis=1) & np.isfinite(span) & (span >= np.finfo(float).tiny)
-    if not valid.all():
-        raise ValueError(
-            "state_bounds must be finite with low < high and a finite span high - low in every "
-            f"pair, got {bounds.tolist()}"
-        )
+    check_spans("state_bounds", bounds[:, 0], bounds[:, 1])
     return bounds
+
+
+def check_spans(what: str, low: np.ndarray, high: np.ndarray) -> None:
+    """Refuse bounds that cannot scale states: in every dimension, finite with a span
+    high - low that is a normal positive float (a zero or denormal span divides states into
+    infinities); the error names the dimensions."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        span = high - low
+        valid = np.isfinite(low) & np.isfinite(high) & np.isfinite(span)
+        valid &= span >= np.finfo(np.float64).tiny
+    bad = np.flatnonzero(~valid)
+    if bad.size:
+        pairs = [(float(low[i]), float(high[i])) for i in bad[:4]]
+        raise ValueError(
+            f"{what} cannot scale states in dimension(s) {bad[:8].tolist()} (low, high = "
+            f"{pairs}): each needs finite bounds whose span high - low is a positive normal "
+            f"float (at least {np.finfo(np.float64).tiny:.1e})"
+        )
 
 
 def resolve_bounds(observation_space: spaces.Space, state_bounds) -> tuple[np.ndarray, np.ndarray]:
@@ -354,6 +359,7 @@ def resolve_bounds(observation_space: spaces.Space, state_bounds) -> tuple[np.nd
             f"the observation space is unbounded in dimension(s) {infinite}, so states cannot be "
             "scaled: pass state_bounds=[(low, high), ...] with one pair per dimension"
         )
+    check_spans("the observation space", low, high)
     return low, high
 
 

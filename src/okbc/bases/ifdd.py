@@ -51,10 +51,12 @@ from numba import uint64
 from okbc._jit import njit
 from okbc.bases.base import MAX_FEATURES, BasisKernels, UnitBasis, fixed_adapt, grow_rows, list_row
 from okbc.bases.tile_coding import mix64
-from okbc.validation import check_bool, check_in_range, check_int
+from okbc.validation import MAX_COUNT, check_bool, check_in_range, check_int, check_memory
 
 MAX_BINS = 1 << 16
 MAX_TABLE = 1 << 24
+# A slot of the table: key, feature and count (int64), two error sums, two parents.
+TABLE_BYTES_PER_SLOT = 7 * 8
 # The kernels receive the state as a plain tuple, read through these indices. The table of
 # conjunctions (KEY ... PARENTS: one slot each) is saved as its used slots and rebuilt on load;
 # DIGITS, FOUND and CHOSEN are scratch.
@@ -388,6 +390,10 @@ class IFDD(UnitBasis):
             )
         hashed = n_codes > 2 * self.max_conjunction_table
         slots = 1 << (2 * self.max_conjunction_table - 1).bit_length() if hashed else n_codes
+        check_memory(
+            f"IFDD's table of {slots:,} slots", slots * TABLE_BYTES_PER_SLOT,
+            "lower max_conjunction_table or use fewer bins",
+        )  # fmt: skip
         up_front = max(self.initial_capacity, self.pairs_per_step)
         codes = np.zeros(min(self.n_base + up_front, self.unit_limit), dtype=np.int64)
         codes[: self.n_base] = [
@@ -582,12 +588,12 @@ class IFDD(UnitBasis):
             or (np.diff(entries["conjunctions"]) <= 0).any()
             or ((entries["conjunctions"] < 1) | (entries["conjunctions"] >= self.n_codes)).any()
             or not np.isin(used, entries["conjunctions"]).all()
-            or (entries["count"] < 0).any()
+            or ((entries["count"] < 0) | (entries["count"] > MAX_COUNT)).any()
             or ((entries["parents"][inspected] < 0) | (entries["parents"][inspected] >= m)).any()
         ):
             raise ValueError(
                 f"IFDD conjunctions must be ascending codes in [1, {self.n_codes}), the features' "
-                "among them, then -1 padding, with counts >= 0 and parents among "
+                "among them, then -1 padding, with counts in [0, 2**53] and parents among "
                 f"the {m} features"
             )
         state = list(self.state)

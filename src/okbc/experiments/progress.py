@@ -17,6 +17,8 @@ import time
 
 from tqdm import tqdm
 
+from okbc._io import DisplayStream
+
 
 class Progress:
     """Episodes of ``total_episodes`` done, over ``total_runs`` runs (or units) of ``name``;
@@ -36,6 +38,7 @@ class Progress:
         log_every: float = 10.0,
     ) -> None:
         self.name, self.total_runs, self.total_episodes = name, total_runs, total_episodes
+        stream = None if stream is None else DisplayStream(stream)  # it can never fail the work
         self.stream, self.what, self.log_every = stream, what, log_every
         self.runs, self.episodes, self.steps = done_runs, done_episodes, 0
         self.done_before = done_episodes
@@ -135,4 +138,4 @@ def clock(seconds: float) -> str:
 def say(stream, text: str) -> None:
     """One line of what a command is doing, unless it is quiet (``stream=None``)."""
     if stream is not None:
-        print(text, file=stream, flush=True)
+        print(text, file=DisplayStream(stream), flush=True)

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import math
 import os
@@ -15,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from okbc._io import atomic_write_text, read_json
+from okbc._io import atomic_write_text, read_json, rewrite_in_place
 from okbc.experiments._pool import worker_pool
 from okbc.experiments.benchmark.protocol import (
     CONFIRMATION_SEED,
@@ -74,7 +75,7 @@ def benchmark(
             "revision": source_revision(),
             "seconds": None,  # until it ends: a killed invocation's stays None
         }]  # fmt: skip
-        atomic_write_text(out / INVOCATIONS, json.dumps(invocations, indent=1) + "\n")
+        write_invocations(out, invocations)
         report_dir = report_dir or out
         workers = workers or os.cpu_count() or 1
         local = scheduler is None and workers > 1
@@ -84,7 +85,7 @@ def benchmark(
                 blocks, chosen, learning = _run(suite, out, workers, scheduler, stream, pool)
         finally:  # an interrupted invocation's time counts too
             invocations[-1]["seconds"] = time.monotonic() - start
-            atomic_write_text(out / INVOCATIONS, json.dumps(invocations, indent=1) + "\n")
+            write_invocations(out, invocations)
         say(stream, "benchmark: statistics (bootstrap intervals, permutation tests) and figures")
         path = write_report(report_dir, suite, blocks, chosen, invocations, learning)
     say(stream, f"report: {path}\nfigures: {report_dir / 'figures'}")
@@ -92,6 +93,22 @@ def benchmark(
 
 
 INVOCATIONS = "invocations.json"  # each invocation's start, revision and wall time
+
+
+# Spaces after the JSON of invocations.json: room for this invocation's time to replace its
+# null in place when the disk is too full for a new file (a full disk is a common way for a
+# long benchmark to end, and its time should count, not read as killed).
+TIME_ROOM = 40
+
+
+def write_invocations(out: Path, invocations: list[dict[str, Any]]) -> None:
+    text = json.dumps(invocations, indent=1) + "\n"
+    try:
+        atomic_write_text(out / INVOCATIONS, text + " " * TIME_ROOM)
+    except OSError as exc:
+        if exc.errno != errno.ENOSPC:
+            raise
+        rewrite_in_place(out / INVOCATIONS, text)
 
 
 def read_invocations(out: Path) -> list[dict[str, Any]]:

@@ -6,6 +6,7 @@ site_dir: site
 strict: true
 theme:
   name: material
+  font: false  # the system's fonts: an offline site fetches nothing
   features:
     - navigation.sections
     - content.code.copy
@@ -25,12 +26,25 @@ plugins:
             show_signature_annotations: true
             merge_init_into_class: true
             filters: ["!^_"]
+            extensions:
+              - docs/_ext/sphinx_roles.py:SphinxRoles
+hooks:
+  - docs/_ext/mathml.py
+extra_css:
+  - stylesheets/okbc.css
 markdown_extensions:
   - admonition
   - tables
+  - pymdownx.highlight:  # Pygments at build time: highlighted code with no script
+      use_pygments: true
+  - pymdownx.inlinehilite
+  - pymdownx.superfences
+  - pymdownx.arithmatex:  # $...$ and $$...$$, made MathML by docs/_ext/mathml.py
+      generic: true
   - toc:
       permalink: true
 exclude_docs: |
+  _ext/
   results/online_basis/design.md
   results/online_basis/findings.md
 validation:

@@ -212,15 +212,12 @@ def test_unbounded_observations_need_state_bounds():
 
 @pytest.mark.parametrize(
     ("name", "params"),
-    [
+    [(name, {}) for name in BASES]  # every registered basis with its defaults, and:
+    + [
         ("kernel_clustering", {"sigma0": 0.01}),  # narrow: many kernels exactly 0
-        ("kernel_clustering", {}),
         ("state_clustering", {"width": 0.02}),
         ("state_clustering", {"width": 0.005, "levels": 1}),  # narrow: lists of some centres
         ("state_clustering", {"normalized": True}),
-        ("fourier", {}),
-        ("rbf", {}),
-        ("tile_coding", {}),
         ("tile_coding", {"memory_size": 64}),  # collisions
         ("ifdd", {"discovery_threshold": 0.5}),
         ("ifdd", {"discovery_threshold": 0.5, "sparsify": False}),

@@ -386,7 +386,10 @@ def test_the_new_basis_is_compared_with_its_rivals_and_the_verdict_follows(tiny)
     ]
     assert len(ranked) == len(TASKS)
     assert all(line.rsplit(" | ", 1)[1].startswith("its defaults") for line in ranked), ranked
-    assert re.search(r"optimistic: its defaults[;.]", text)
+    assert re.search(r"\n    - optimistic: its defaults\n", text)
+    # the grids are one sub-item per method, not one paragraph of every setting
+    grids = text.split("- **Grids**", 1)[1].split("\n- **", 1)[0].splitlines()[1:]
+    assert len(grids) == len(METHODS) and all(line.startswith("    - ") for line in grids)
 
 
 @pytest.mark.parametrize(

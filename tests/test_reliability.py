@@ -99,6 +99,19 @@ def test_loading_online_lspi_allocates_its_inverse_once(lspi_file):
     assert peak <= 1.3 * state_bytes(agent), (peak, state_bytes(agent))
 
 
+def test_loading_ifdd_holds_its_table_once(tmp_path):
+    # The attack's shape: a hashed table (2**19 slots) whose file pads it to 2**18 entries.
+    # Before: the layout's probes padded it twice more and every padded array was held at
+    # once beside the table (3.0 GB for a 1.4 MB file at max_conjunction_table=2**24).
+    env = gym.make("okbc/MountainCar-v0")
+    agent = SarsaLambda(env, IFDD(bins=1024, max_conjunction_table=1 << 18), seed=0)
+    agent.learn(episodes=1, max_episode_steps=50)
+    loaded, peak = peak_of_load(SarsaLambda, agent.save(tmp_path / "agent.npz"))
+    assert peak <= 1.3 * state_bytes(loaded), (peak, state_bytes(loaded))  # measured 1.14
+    np.testing.assert_array_equal(loaded.basis.arrays()["conjunctions"],
+                                  agent.basis.arrays()["conjunctions"])  # fmt: skip
+
+
 def test_loading_a_growing_basis_holds_at_most_two_of_its_states(tmp_path):
     # What remains beside the restored state: the basis bound at its initial capacity (its
     # settings' layout is probed from it, and its doubled form) until the file's arrays

@@ -86,3 +86,52 @@ def test_evaluate_policy_returns_sb3_s_values():
     assert returns == [-40.0] * 3 and lengths == [40] * 3
     with pytest.raises(ValueError, match=r"n_eval_episodes must be an int >= 1"):
         okbc.evaluate_policy(made, env, n_eval_episodes=0)
+
+
+def test_a_csv_log_has_sb3_s_columns_one_row_per_episode(tmp_path):
+    import csv
+
+    from okbc.agents.logger import COLUMNS, CSVLogger
+
+    logger = CSVLogger(tmp_path / "logs" / "progress.csv")
+    records = agent().learn(episodes=3, max_episode_steps=40, callback=logger)
+    logger.close()
+    with open(tmp_path / "logs" / "progress.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert tuple(rows[0]) == COLUMNS and len(rows) == 3
+    assert [int(r["time/total_timesteps"]) for r in rows] == list(np.cumsum(records["steps"]))
+    assert float(rows[-1]["rollout/ep_rew_mean"]) == records["return"].mean()
+
+
+def test_an_unbounded_space_is_refused_with_ranges_from_sampled_states():
+    env = gym.make("CartPole-v1")  # velocities unbounded
+    before = env.unwrapped.np_random_seed if hasattr(env.unwrapped, "np_random_seed") else None
+    with pytest.raises(ValueError, match=r"unbounded in dimension\(s\) \[1, 3\].*for example "
+                       r"state_bounds=\[\(-4\.8, 4\.8\), \(-\d"):  # fmt: skip
+        SarsaLambda(env, Fourier())
+    if before is not None:  # the suggestion stepped a copy, never the user's env
+        assert env.unwrapped.np_random_seed == before
+
+
+def test_a_tensorboard_log_holds_the_csv_columns(tmp_path):
+    pytest.importorskip("tensorboardX")
+    import struct
+
+    from tensorboardX.proto.event_pb2 import Event
+
+    from okbc.agents.logger import TensorBoardLogger
+
+    logger = TensorBoardLogger(tmp_path / "runs")
+    records = agent().learn(episodes=3, max_episode_steps=40, callback=logger)
+    logger.close()
+    (path,) = (tmp_path / "runs").glob("events.out.tfevents.*")
+    data, scalars = path.read_bytes(), {}
+    while data:  # TFRecords: length, its CRC, the Event, its CRC
+        (length,) = struct.unpack("<Q", data[:8])
+        event = Event.FromString(data[12 : 12 + length])
+        for value in event.summary.value:
+            scalars.setdefault(value.tag, []).append((event.step, value.simple_value))
+        data = data[16 + length :]
+    rewards = scalars["rollout/ep_rew_mean"]
+    assert [step for step, _ in rewards] == list(np.cumsum(records["steps"]))
+    assert rewards[-1][1] == pytest.approx(records["return"].mean())

@@ -32,6 +32,12 @@ def digest() -> str:
     return _hash(_files(PACKAGE))
 
 
+@functools.cache
+def own_files() -> frozenset[str]:
+    """The paths of okbc's own modules (resolved), which :func:`digest` covers."""
+    return frozenset(str(p.resolve()) for p in _files(PACKAGE))
+
+
 def _hash(files: list[Path]) -> str:
     """SHA-256 of the modules ``files``, names and code in order: their syntax trees without
     docstrings, so that editing a comment or a docstring keeps results and compiled kernels."""

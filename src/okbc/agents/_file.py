@@ -138,9 +138,16 @@ class AgentArchive:
 
     # -- arrays --------------------------------------------------------------------------------
 
-    def arrays(self, layout_at: Callable[[int], Layout], capacities: tuple[int, int]) -> dict:
+    def arrays(
+        self,
+        layout_at: Callable[[int], Layout],
+        capacities: tuple[int, int],
+        trim: Callable[[str, np.ndarray], np.ndarray] | None = None,
+    ) -> dict:
         """Every array, refused unless it is one ``layout_at(capacity)`` names, with its
-        shape and dtype, for a capacity in ``capacities`` (low, high): declared sizes are
+        shape and dtype, for a capacity in ``capacities`` (low, high); each passed through
+        ``trim(name, array)`` as soon as it is read (a basis drops its padding there, so that
+        the padded arrays never coexist). Declared sizes are
         checked against the largest capacity before anything is decompressed, headers
         against the file's own capacity (the length of ``w``) before any data is read."""
         low, high = capacities
@@ -185,7 +192,15 @@ class AgentArchive:
                     f"array {name!r} must be {dtype} of shape {shape} for a capacity of "
                     f"{capacity}, got {got_dtype} {got_shape}"
                 )
-        return {name: self._read(name, layout[name]) for name in layout}
+        arrays = {}
+        for name in layout:
+            arrays[name] = self._read(name, layout[name])
+            if trim is not None:
+                try:
+                    arrays[name] = trim(name, arrays[name])
+                except ValueError as exc:
+                    raise self.error(str(exc)) from exc
+        return arrays
 
     def _header(self, name: str) -> tuple[tuple[int, ...], np.dtype]:
         try:

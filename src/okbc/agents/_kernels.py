@@ -34,8 +34,10 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import inspect
 import math
 import types
+from pathlib import Path
 from types import SimpleNamespace
 from typing import Any, NamedTuple
 
@@ -592,7 +594,12 @@ def specialize(basis: BasisKernels, learner: LearnerKernels, task=None) -> Simpl
         bound.update(task_step=task[0], task_observe=task[1])
     namespace.update(bound)
     names = sorted(f"{k}={v.py_func.__module__}.{v.py_func.__qualname__}" for k, v in bound.items())
-    key = hashlib.sha256("\n".join([_source.digest(), *names]).encode()).hexdigest()[:16]
+    # A basis or learner of the user's own, outside okbc, is inlined too: its module's code
+    # names the copy as well, so that editing it compiles the copy afresh.
+    files = {str(Path(inspect.getfile(v.py_func)).resolve()) for v in bound.values()}
+    outside = sorted(files - _source.own_files())
+    own_code = [_source.code_of(Path(f).read_text(encoding="utf-8")) for f in outside]
+    key = hashlib.sha256("\n".join([_source.digest(), *names, *own_code]).encode()).hexdigest()[:16]
     for template in _TEMPLATES:
         if template is relearn and learner.remember is remember_nothing:
             namespace["relearn"] = relearn_never

@@ -49,7 +49,7 @@ from okbc._warn import warn
 from okbc.agents import _file
 from okbc.agents import _kernels as K
 from okbc.bases import BASES, Basis
-from okbc.bases.base import scale_state
+from okbc.bases.base import UnboundedSpaceError, scale_state
 from okbc.envs import OkbcEnv
 from okbc.envs._base import CompiledTask
 from okbc.validation import MAX_COUNT, check_bool, check_choice, check_in_range, check_int
@@ -147,7 +147,11 @@ class LinearAgent:
         self._predict_rng: np.random.Generator | None = None
         if env is not None:
             observation_space, n_actions = check_spaces(env)
-            basis.bind(observation_space, n_actions)
+            try:
+                basis.bind(observation_space, n_actions)
+            except UnboundedSpaceError as exc:
+                hint = suggested_bounds(env, exc.dims)
+                raise UnboundedSpaceError(f"{exc}{hint}", exc.dims) from None
             if self.feature_limit() is not None:
                 basis.limit(self.feature_limit())
             self._compiled = self._resolve_path(env)
@@ -599,7 +603,7 @@ class LinearAgent:
         def basis_shapes(state: tuple) -> dict:
             now, b.state = b.state, state  # arrays() names the fields of b.state
             try:
-                return {f"basis.{k}": (v.shape, v.dtype) for k, v in b.arrays().items()}
+                return {f"basis.{k}": shape for k, shape in b.array_shapes().items()}
             finally:
                 b.state = now
 
@@ -627,6 +631,8 @@ class LinearAgent:
             for name, (probed, (shape_1, dtype), shape_2) in probes.items():
                 shape = []
                 for n1, n2 in zip(shape_1, shape_2, strict=True):
+                    if n1 != n2 and n2 != 2 * n1:  # a saved array's axes: fixed, or capacity's
+                        raise ValueError(f"array {name!r} does not grow with the capacity")
                     if n1 != n2 and n1 * capacity % probed:
                         raise ValueError(f"a capacity of {capacity} does not fit array {name!r}")
                     shape.append(n1 if n1 == n2 else n1 * capacity // probed)
@@ -682,7 +688,10 @@ class LinearAgent:
                 )
             # Capacity doubles only when the basis is full: never more than twice the features.
             largest = min(max(start, 2 * n), basis.max_features)
-            arrays = archive.arrays(agent._file_layout(), (start, largest))
+            arrays = archive.arrays(
+                agent._file_layout(), (start, largest),
+                lambda name, a: basis.trim_file_array(name[6:], a) if name[:6] == "basis." else a,
+            )  # fmt: skip
         try:  # the basis and the learner check their arrays' values
             basis.set_state({k[6:]: v for k, v in arrays.items() if k.startswith("basis.")}, n)
             agent.check_arrays({k[8:]: v for k, v in arrays.items() if k.startswith("learner.")})
@@ -743,6 +752,43 @@ def _restore_env_rng(env: gym.Env, state: object, path: Path) -> None:
     except (TypeError, ValueError, KeyError, IndexError, OverflowError) as exc:
         raise AgentFileError(f"{path}: meta env_rng is not a valid {name} state ({exc})") from exc
     env.unwrapped.np_random = np.random.Generator(bit_generator)
+
+
+# Random-policy steps taken to suggest bounds for an unbounded observation space.
+SAMPLED_STEPS = 2000
+
+
+def suggested_bounds(env: gym.Env, dims: list[int]) -> str:
+    """A suggestion of ``state_bounds`` for ``env``'s unbounded dimensions ``dims``: the range
+    of the states a uniform random policy reaches in a fresh copy of the env (made from its
+    registered id, so the user's env is not stepped), widened by half; or "" where no copy
+    can be made or stepped."""
+    if env.spec is None:
+        return ""
+    try:
+        probe = gym.make(env.spec)
+        obs, _ = probe.reset(seed=0)
+        probe.action_space.seed(0)
+        seen = [np.asarray(obs, dtype=np.float64)]
+        for _ in range(SAMPLED_STEPS):
+            obs, _, terminated, truncated, _ = probe.step(probe.action_space.sample())
+            seen.append(np.asarray(obs, dtype=np.float64))
+            if terminated or truncated:
+                seen.append(np.asarray(probe.reset()[0], dtype=np.float64))
+        probe.close()
+    except Exception:  # any env may fail in its own way: the suggestion is only a help
+        return ""
+    states = np.array(seen)
+    low, high = states.min(axis=0), states.max(axis=0)
+    margin = np.maximum((high - low) / 2, 1e-3)
+    space = env.observation_space
+    low = np.where(np.isfinite(space.low), space.low, low - margin)
+    high = np.where(np.isfinite(space.high), space.high, high + margin)
+    pairs = [(float(f"{a:.3g}"), float(f"{b:.3g}")) for a, b in zip(low, high, strict=True)]
+    return (
+        f"; for example state_bounds={pairs} (the range {SAMPLED_STEPS:,} random-policy steps "
+        f"reached in dimension(s) {dims}, widened by half: a learned policy may go further)"
+    )
 
 
 def resolve_env(env: gym.Env | str | None) -> gym.Env | None:

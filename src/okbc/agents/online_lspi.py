@@ -1,13 +1,15 @@
-"""Online least-squares policy iteration (Buşoniu, Ernst, De Schutter & Babuška, ADPRL 2010).
+r"""Online least-squares policy iteration (Buşoniu, Ernst, De Schutter & Babuška, ADPRL 2010).
 
-LSTD-Q's statistics are updated at every transition, for the greedy policy h(s') = argmax_a'
-Q(s', a') of the current weights (LSTD-Q evaluates that policy off-policy)::
+LSTD-Q's statistics are updated at every transition, for the greedy policy
+$h(s') = \mathrm{argmax}_{a'}\, Q(s', a')$ of the current weights (LSTD-Q evaluates that policy
+off-policy), with $\phi(s', \cdot) = 0$ at a terminal $s'$:
 
-    A += phi(s, a) (phi(s, a) - gamma phi(s', h(s')))^T        (phi(s', .) = 0 at a terminal s')
-    b += phi(s, a) r
+$$A \leftarrow A + \phi(s, a) \big(\phi(s, a) - \gamma \phi(s', h(s'))\big)^\top, \qquad
+b \leftarrow b + \phi(s, a)\, r$$
 
 and every ``solve_every`` transitions the weights are the regularised solution
-``w = (A + regularization I)^-1 b`` (policy improvement: the next greedy actions use them).
+$w = (A + \delta I)^{-1} b$ ($\delta$ = ``regularization``; policy improvement: the next greedy
+actions use them).
 Actions are epsilon-greedy with epsilon = ``epsilon`` * ``epsilon_decay`` ** transitions, the
 exponential decay of Buşoniu et al.; ties are broken at random.
 

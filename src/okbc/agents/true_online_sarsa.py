@@ -1,14 +1,17 @@
-"""True online SARSA(lambda) (van Seijen, Mahmood, Pilarski, Machado & Sutton, JMLR 2016).
+r"""True online SARSA(lambda) (van Seijen, Mahmood, Pilarski, Machado & Sutton, JMLR 2016).
 
 Dutch traces and the Q_old correction make the online updates equal, at every step, to the
 forward view's lambda-return; the modern default for linear control (Sutton & Barto 2018,
-Section 12.8). Per transition, with Q = w . phi(s, a), Q' = w . phi(s', a') (0 at a terminal
-state) and per-feature step sizes alpha_i = alpha * scale_i (Fourier's 1/||c||, else 1)::
+Section 12.8). Per transition, with $Q = w^\top \phi(s, a)$, $Q' = w^\top \phi(s', a')$ (0 at a
+terminal state) and per-feature step sizes $\alpha_i = \alpha\, \mathrm{scale}_i$ (Fourier's
+$1/\lVert c \rVert$, else 1):
 
-    delta = r + gamma Q' - Q
-    e     = gamma lambda e + phi - gamma lambda (sum_j alpha_j e_j phi_j) phi
-    w_i  += alpha_i (delta + Q - Q_old) e_i - alpha_i (Q - Q_old) phi_i
-    Q_old = Q'
+$$\delta = r + \gamma Q' - Q$$
+
+$$e \leftarrow \gamma\lambda e + \phi - \gamma\lambda \Big(\sum_j \alpha_j e_j \phi_j\Big) \phi$$
+
+$$w_i \leftarrow w_i + \alpha_i (\delta + Q - Q_{old})\, e_i - \alpha_i (Q - Q_{old})\, \phi_i,
+\qquad Q_{old} \leftarrow Q'$$
 
 This is the paper's Algorithm with a vector step size moved out of the trace (e here is the
 paper's trace divided by the step sizes), computed as

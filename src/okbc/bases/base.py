@@ -212,6 +212,17 @@ class Basis:
         """Restore what :meth:`arrays` returned, after :meth:`bind`."""
         raise NotImplementedError
 
+    def array_shapes(self) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+        """The shape and dtype of each of :meth:`arrays`, by name (what a file of this state
+        holds); a basis whose ``arrays()`` builds large arrays says them without building."""
+        return {k: (v.shape, v.dtype) for k, v in self.arrays().items()}
+
+    def trim_file_array(self, name: str, array: np.ndarray) -> np.ndarray:
+        """``basis.<name>`` as read from a file, before the next array is read: a basis whose
+        file arrays are padded returns the part :meth:`set_state` needs (after checking the
+        padding), so that a load never holds every padded array at once."""
+        return array
+
     def snapshot(self) -> dict[str, np.ndarray]:
         """Copies of the learned arrays, for :meth:`restore` (the agent takes one every
         episode, to undo a divergence)."""
@@ -337,6 +348,14 @@ def check_spans(what: str, low: np.ndarray, high: np.ndarray) -> None:
         )
 
 
+class UnboundedSpaceError(ValueError):
+    """An observation space with an infinite bound and no ``state_bounds`` to scale by."""
+
+    def __init__(self, message: str, dims: list[int]) -> None:
+        super().__init__(message)
+        self.dims = dims
+
+
 def resolve_bounds(observation_space: spaces.Space, state_bounds) -> tuple[np.ndarray, np.ndarray]:
     """The (low, high) arrays that scale states: ``state_bounds`` if given, else the space's."""
     if not isinstance(observation_space, spaces.Box) or len(observation_space.shape) != 1:
@@ -355,9 +374,10 @@ def resolve_bounds(observation_space: spaces.Space, state_bounds) -> tuple[np.nd
     high = observation_space.high.astype(np.float64)
     infinite = [i for i in range(d) if not (np.isfinite(low[i]) and np.isfinite(high[i]))]
     if infinite:
-        raise ValueError(
+        raise UnboundedSpaceError(
             f"the observation space is unbounded in dimension(s) {infinite}, so states cannot be "
-            "scaled: pass state_bounds=[(low, high), ...] with one pair per dimension"
+            "scaled: pass state_bounds=[(low, high), ...] with one pair per dimension",
+            infinite,
         )
     check_spans("the observation space", low, high)
     return low, high

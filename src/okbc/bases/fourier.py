@@ -1,12 +1,12 @@
-"""The Fourier basis of Konidaris, Osentoski & Thomas (AAAI 2011): the paper's baseline.
+r"""The Fourier basis of Konidaris, Osentoski & Thomas (AAAI 2011): the paper's baseline.
 
-For states scaled to [0, 1]^d, the order-n basis has one feature per integer vector
-c in {0, ..., n}^d, (n + 1)^d in all (O(3): 16 in 2-D, 256 in 4-D):
+For states scaled to $[0, 1]^d$, the order-$n$ basis has one feature per integer vector
+$c \in \{0, \dots, n\}^d$, $(n + 1)^d$ in all (O(3): 16 in 2-D, 256 in 4-D):
 
-    phi_c(s) = cos(pi c . s)
+$$\phi_c(s) = \cos(\pi\, c \cdot s)$$
 
-with one weight vector per action, Q(s, a) = w_a . phi(s). Feature ``a * B + i`` is feature i of
-action a's block (B = (n + 1)^d), so phi(s, a) is phi(s) in block a and zero elsewhere.
+with one weight vector per action, $Q(s, a) = w_a^\top \phi(s)$. Feature ``a * B + i`` is
+feature i of action a's block (B = (n + 1)^d), so phi(s, a) is phi(s) in block a and zero elsewhere.
 The cosine is :func:`okbc._vecmath.cospi`, cos(pi x) with an exact reduction (within 2 ulp;
 the C library's ``cos(pi * x)`` rounds pi x first and is off by up to 4e4 ulp), in a pass over
 the block that vectorises.

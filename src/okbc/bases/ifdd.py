@@ -505,6 +505,19 @@ class IFDD(UnitBasis):
         :attr:`table_length` with code -1: the same arrays whatever slots the table gave."""
         return {"codes": self.state[CODE], **self._padded(self._entries())}
 
+    def array_shapes(self) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+        """:meth:`arrays`' shapes, without padding a table (megabytes) to find them."""
+        length, code = self.table_length, self.state[CODE]
+        int64, float64 = np.dtype(np.int64), np.dtype(np.float64)
+        return {
+            "codes": (code.shape, code.dtype),
+            "conjunctions": ((length,), int64),
+            "sum_error": ((length,), float64),
+            "sum_abs_error": ((length,), float64),
+            "count": ((length,), int64),
+            "parents": ((length, 2), int64),
+        }
+
     def _entries(self) -> dict[str, np.ndarray]:
         """The table's used slots, ascending by code: each conjunction's code and statistics."""
         state = self.state
@@ -532,8 +545,26 @@ class IFDD(UnitBasis):
         return {"codes": self.state[CODE].copy(), **self._entries()}
 
     def restore(self, snapshot: dict[str, np.ndarray], n_features: int) -> None:
-        entries = {k: v for k, v in snapshot.items() if k != "codes"}
-        self.set_state({"codes": snapshot["codes"], **self._padded(entries)}, n_features)
+        self.set_state(snapshot, n_features)  # the used entries: set_state needs no padding
+
+    def trim_file_array(self, name: str, array: np.ndarray) -> np.ndarray:
+        """A file's table arrays without their padding (checked: code -1, statistics 0), each
+        as it is read: the padded table of a large ``max_conjunction_table`` is gigabytes,
+        and only its used entries are kept."""
+        if name not in LEARNED[1:] or array.ndim == 0:
+            return array
+        if name == "conjunctions":
+            self._file_entries = int(np.count_nonzero(array != EMPTY))
+        k = getattr(self, "_file_entries", None)
+        if k is None:
+            return array
+        padding = array[k:]
+        if (padding != (EMPTY if name == "conjunctions" else 0)).any():
+            raise ValueError(
+                f"IFDD array {name!r} must hold its {k} entries, then padding "
+                f"({EMPTY} for a code, 0 for a statistic)"
+            )
+        return array[:k].copy()
 
     def set_state(self, arrays: dict[str, np.ndarray], n_features: int) -> None:
         """Restore the features and the conjunctions' statistics, after checking them against
@@ -541,9 +572,11 @@ class IFDD(UnitBasis):
         missing = sorted(set(LEARNED) - set(arrays))
         if missing:
             raise ValueError(f"IFDD state lacks {missing}")
-        codes = arrays["codes"]
+        codes, conjunctions = arrays["codes"], arrays["conjunctions"]
         capacity = codes.shape[0] if codes.ndim == 1 else -1
-        length = self.table_length
+        # The table's entries, padded to its length or not (a file's are trimmed as read).
+        length = conjunctions.shape[0] if conjunctions.ndim == 1 else -1
+        length = length if 0 <= length <= self.table_length else self.table_length
         for name, dtype, shape in (
             ("codes", np.int64, (capacity,)),
             ("conjunctions", np.int64, (length,)),
@@ -577,7 +610,6 @@ class IFDD(UnitBasis):
                 f"IFDD codes must start with the {self.n_base} base features and hold distinct "
                 f"conjunctions in [1, {self.n_codes})"
             )
-        conjunctions = arrays["conjunctions"]
         k = int(np.sum(conjunctions != EMPTY))
         entries = {name: arrays[name][:k] for name in LEARNED[1:]}
         padding = {name: arrays[name][k:] for name in LEARNED[1:]}

@@ -1,23 +1,28 @@
-"""The paper's basis: online kernel-based clustering of state-action pairs (Eqs. 8-15).
+r"""The paper's basis: online kernel-based clustering of state-action pairs (Eqs. 8-15).
 
-Tziortziotis & Blekas, SETN 2012, Section 3. Every cluster j has a prototype
-m_j = (mu_j, Sigma_j, p_j): a centroid in state space, a diagonal covariance, and a distribution
-over the M actions kept as counts n_j (p_jm = n_jm / nu_j, nu_j = sum_m n_jm). A state-action
-pair x = (s, a) is compared with a prototype through the product kernel
+Tziortziotis & Blekas, SETN 2012, Section 3. Every cluster $j$ has a prototype
+$m_j = (\mu_j, \Sigma_j, p_j)$: a centroid in state space, a diagonal covariance, and a
+distribution over the $M$ actions kept as counts $n_j$ ($p_{jm} = n_{jm} / \nu_j$,
+$\nu_j = \sum_m n_{jm}$). A state-action pair $x = (s, a)$ is compared with a prototype
+through the product kernel
 
-    K(x, m_j) = K_s(s, mu_j, Sigma_j) * K_a(a, p_j)                                      (Eq. 9)
-    K_s = exp(-1/2 (s - mu_j)^T Sigma_j^-1 (s - mu_j))                                   (Eq. 10)
-    K_a = p_{j,a}                                                                         (Eq. 11)
+$$K(x, m_j) = K_s(s, \mu_j, \Sigma_j)\, K_a(a, p_j) \qquad \text{(Eq. 9)}$$
+
+$$K_s = \exp\left(-\tfrac{1}{2} (s - \mu_j)^\top \Sigma_j^{-1} (s - \mu_j)\right), \qquad
+K_a = p_{j,a} \qquad \text{(Eqs. 10, 11)}$$
 
 and each visited pair either creates a cluster (when the winner's kernel is below ``k_min``) or
-adapts the winner j* = argmax_j K(x, m_j) (Eq. 12):
+adapts the winner $j^* = \mathrm{argmax}_j\, K(x, m_j)$ (Eq. 12):
 
-    mu_j*    += eta K (s - mu_j*)                                                         (Eq. 13)
-    Sigma_j* += eta K diag((s - mu_j*^new)(s - mu_j*^new)^T)                              (Eq. 14)
-    n_j*,a   += 1                                                                         (Eq. 15)
+$$\mu_{j^*} \leftarrow \mu_{j^*} + \eta K (s - \mu_{j^*}) \qquad \text{(Eq. 13)}$$
 
-The basis functions are the kernels themselves: phi_j(s, a) = K((s, a), m_j) (Algorithm 1,
-line 12). Clustering minimises J = sum_i min_j -K(x_i, m_j) (Eq. 8) one sample at a time.
+$$\Sigma_{j^*} \leftarrow \Sigma_{j^*} + \eta K \operatorname{diag}\left((s - \mu_{j^*}^{new})
+(s - \mu_{j^*}^{new})^\top\right) \qquad \text{(Eq. 14)}$$
+
+$$n_{j^*,a} \leftarrow n_{j^*,a} + 1 \qquad \text{(Eq. 15)}$$
+
+The basis functions are the kernels themselves: $\phi_j(s, a) = K((s, a), m_j)$ (Algorithm 1,
+line 12). Clustering minimises $J = \sum_i \min_j -K(x_i, m_j)$ (Eq. 8) one sample at a time.
 
 Where the paper is silent, okbc chooses, and each choice is a parameter (see
 :class:`KernelClustering`): the initial covariance, the pseudo-count total behind p = 0.8,

@@ -1,14 +1,18 @@
-"""Online clustering of states, with one weight per (centre, action): okbc's own online basis.
+r"""Online clustering of states, with one weight per (centre, action): okbc's own online basis.
 
 The paper clusters state-action pairs, and its action kernel (p = 0.8 for the creating action,
 0.1 for the others with M = 3, below k_min = 0.5) means that a cluster is only ever adapted by
 the action that created it: each action's Q-function gets clusters of its own and the state
 space is covered M times over. Here the clusters live in state space alone and every action
-reads them, as Fourier and tile coding features do:
+reads them, as Fourier and tile coding features do: a Gaussian per centre $c_j$,
 
-    K_j(s)    = exp(-sum_d (s_d - c_jd)^2 / (2 width_d^2))     a Gaussian per centre c_j
-    phi(s, a) = K(s) in action a's block, 0 elsewhere           (feature j * M + a)
-    Q(s, a)   = sum_j w_{j,a} K_j(s)                           (normalized: divided by sum_j K_j)
+$$K_j(s) = \exp\left(-\sum_d \frac{(s_d - c_{jd})^2}{2\, \mathrm{width}_d^2}\right),$$
+
+$\phi(s, a) = K(s)$ in action $a$'s block and 0 elsewhere (feature $j M + a$), and
+
+$$Q(s, a) = \sum_j w_{j,a} K_j(s)$$
+
+(``normalized``: divided by $\sum_j K_j(s)$).
 
 A visited state whose best kernel is below ``k_min`` becomes a centre (with its M features);
 otherwise, with ``eta`` > 0, the winning centre moves towards it, c += eta K (s - c). Each
@@ -23,7 +27,7 @@ ingredient is an option so that an ablation is a sweep:
   keeps Q(s, .) unchanged at the state that creates a centre; with raw Gaussians a new centre's
   zero weights keep Q unchanged everywhere;
 * ``prior_mass`` m0 (normalised kernels): a prior of that kernel mass at Q = 0 beside the
-  centres, Q(s, a) = sum_j w_{j,a} K_j(s) / (m0 + sum_j K_j(s)). Far from every centre Q falls
+  centres, $Q(s, a) = \sum_j w_{j,a} K_j(s) / (m_0 + \sum_j K_j(s))$. Far from every centre Q falls
   to 0, which with rewards below 0 looks better than any visited state (raw kernels' optimism,
   which Mountain Car needs); where centres cover a state, Q is their weighted mean
   (normalised kernels' continuity, which Acrobot and Cart-Pole need); the optimism fades as

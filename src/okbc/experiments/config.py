@@ -77,7 +77,32 @@ def setting_defaults(task: str, basis: str, learner: str = DEFAULT_LEARNER) -> d
 
 @dataclasses.dataclass(frozen=True)
 class Experiment:
-    """One task and method, ``runs`` independent runs of ``episodes`` learning episodes."""
+    """One task and method, ``runs`` independent runs of ``episodes`` learning episodes.
+
+    Every field is checked when the experiment is made, and an agent is built from it then, so
+    that a bad setting is refused before any work.
+
+    Attributes
+    ----------
+    task : str
+        A key of ``okbc.envs.TASKS`` (``mountain_car``, ``cartpole``, ``acrobot``).
+    basis : str
+        A key of ``okbc.bases.BASES``.
+    learner : str, default "sarsa_lambda"
+        A key of ``okbc.agents.LEARNERS``.
+    variant : {"rlglue", "gymnasium"}, default "rlglue"
+        The task's registered variant (``okbc info`` lists the ids).
+    settings : dict, default {}
+        The task's, the basis's and the learner's settings by name (``--set``), plain JSON
+        data; each goes to the class that takes it.
+    episodes : int in [1, 100,000], default 100
+        Learning episodes per run.
+    runs : int in [1, 10,000], default 10
+        Independent runs, each with its own seed spawned from ``seed``.
+    seed : int >= 0, default 0
+    label : str, default ""
+        The experiment's name in figures and folders (default: task, basis and learner).
+    """
 
     task: str
     basis: str

@@ -435,9 +435,8 @@ def write_report(
         "Sutton & Barto's protocol they span their position range [-1.2, 0.5] (to the goal, "
         "not the bound 0.6) and velocity [-0.07, 0.07]. "
         f"Cart-Pole episodes stop at {CARTPOLE_CAP:,} steps; the other tasks at 10,000.",
-        "- **Grids** (every combination): "
-        + "; ".join(f"{m.title}: {setting_text(m.grid)}" for m in suite.methods)
-        + ". Online LSPI keeps at most 128 features.",
+        "- **Grids** (every combination; online LSPI keeps at most 128 features):",
+        *(f"    - {m.title}: {setting_text(m.grid)}" for m in suite.methods),
         f"- **Development beyond the grid**: {DEVELOPMENT}.",
         f"- **Not run**: {NOT_RUN}.\n",
         "## Ranking (area under the learning curve)\n",

@@ -370,7 +370,7 @@ def test_a_crafted_agent_file_is_refused_naming_the_field(tmp_path, change, fiel
     [
         (_set("learner.window_actions", lambda a: np.full_like(a, 3)), "window_actions holds 3"),
         (_set("learner.window_actions", lambda a: np.full_like(a, -1)), "window_actions holds -1"),
-        (_set("learner.transitions", lambda a: -a), "transitions=-"),
+        (_set("learner.transitions", lambda a: a * 0 - 7), "transitions holds -7; a count must be"),
         (_set("learner.window_states", lambda a: a[:, :1]), "window_states"),
     ],
 )

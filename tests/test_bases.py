@@ -192,7 +192,10 @@ def test_bad_basis_parameters_are_refused():
         KernelClustering(new_weight="big")
     with pytest.raises(TypeError, match="order must be an int >= 0"):
         Fourier(order=2.5)
-    with pytest.raises(ValueError, match="state_bounds must be finite with low < high"):
+    with pytest.raises(
+        ValueError,
+        match=r"state_bounds cannot scale states in dimension\(s\) \[1\] \(low, high = \[\(2.0, 1",
+    ):
         Fourier(state_bounds=[(0, 1), (2, 1)])
     with pytest.raises(ValueError, match="sigma0 has 3 values but states have 2"):
         bound_clustering(sigma0=[0.1, 0.1, 0.1])

@@ -337,7 +337,10 @@ def test_a_lock_left_by_a_killed_process_blocks_no_one(tmp_path):
         ({"max_steps": 2**70}, r"max_steps must be a positive int below 2\*\*63"),
         ({"random_start": "maybe"}, "random_start must be true or false, got 'maybe'"),
         ({"random_start": 1}, "random_start must be true or false, got 1"),
-        ({"state_bounds": [[-1e308, 1e308], [-1e308, 1e308]]}, "a finite span"),
+        (
+            {"state_bounds": [[-1e308, 1e308], [-1e308, 1e308]]},
+            r"state_bounds cannot scale states in dimension\(s\) \[0, 1\]",
+        ),
         ({"alpha": json.loads("[" * 40 + "]" * 40)}, "nests lists or tables more than 32 deep"),
     ],
     ids=[

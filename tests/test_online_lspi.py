@@ -303,7 +303,7 @@ def test_it_learns_acrobot():
         ({"epsilon": -0.1}, r"epsilon must be in \[0, 1\]"),
         ({"epsilon_decay": 0.0}, r"epsilon_decay must be in \(0, 1\]"),
         ({"solve_every": 0}, "solve_every must be an int >= 1"),
-        ({"regularization": 0.0}, r"regularization must be in \(0, inf\)"),
+        ({"regularization": 0.0}, r"regularization must be in \[2.98334e-154, 6.7039e\+153\]"),
         ({"max_features": 0}, "max_features must be an int >= 1"),
     ],
 )

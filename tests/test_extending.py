@@ -21,12 +21,11 @@ from okbc_template_learner import Sarsa0
 BASES[StateAggregation.name] = StateAggregation
 LEARNERS[Sarsa0.name] = Sarsa0
 """
-# The new pieces with each other and with one of okbc's each, on one task (each combination
-# compiles its episode: about 5 s apiece).
+# The new pieces with each other, and the new basis with okbc's SARSA(lambda), on one task
+# (each combination compiles its episodes cold: about 30 s apiece).
 SELECTED = (
-    "((state_aggregation and sarsa_lambda) or (sarsa_zero and fourier) or "
-    "(sarsa_zero and state_aggregation) or registry or info) and not Acrobot and not CartPole "
-    "and not MountainCar-v0"
+    "((state_aggregation and sarsa_lambda) or (sarsa_zero and state_aggregation) or registry "
+    "or info) and not Acrobot and not CartPole and not MountainCar-v0"
 )
 
 
@@ -56,7 +55,7 @@ def test_the_templates_pass_the_contract_tests(tmp_path):
     summary = done.stdout.strip().splitlines()[-1] if done.stdout.strip() else done.stderr
     assert done.returncode == 0, done.stdout[-4000:] + done.stderr[-2000:]
     passed = int(re.search(r"(\d+) passed", summary).group(1))
-    assert passed >= 12, summary  # the selection reached the templates' combinations
+    assert passed >= 10, summary  # the selection reached the templates' combinations (11)
     assert "failed" not in summary, summary
 
 

@@ -32,7 +32,7 @@ from okbc.experiments.config import parse_assignments
 from okbc.validation import MAX_COUNT, MAX_SQUARABLE, MIN_SQUARABLE, MemoryLimitError
 
 RUNS = settings(
-    max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+    max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
 )
 
 

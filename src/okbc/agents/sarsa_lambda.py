@@ -1,21 +1,28 @@
-"""SARSA(lambda) (Sutton & Barto 2018, Section 12.7) with a linear Q-function: the paper's learner.
+r"""SARSA(lambda) (Sutton & Barto 2018, Section 12.7) with a linear Q-function: the paper's learner.
 
     agent = SarsaLambda(env, basis=KernelClustering())
     agent.learn(episodes=100)
     action, _ = agent.predict(obs)
 
 Per transition (Eqs. 6-7 of the paper), with per-feature step multipliers ``scale`` (Fourier's
-1/||c||, 1 otherwise)::
+$1/\lVert c \rVert$, 1 otherwise):
 
-    delta = r + gamma Q(s', a') - Q(s, a)          (r - Q(s, a) at a terminal state)
-    e     = gamma lambda e + phi(s, a)              (accumulating; "replacing": the larger of
-                                                     the two in magnitude, per feature)
-    w    += alpha delta scale * e                 (alpha / phi^T phi with normalize_alpha)
+$$\delta = r + \gamma Q(s', a') - Q(s, a) \qquad (r - Q(s, a) \text{ at a terminal state})$$
+
+$$e \leftarrow \gamma \lambda e + \phi(s, a)$$
+
+(accumulating traces; ``traces="replacing"`` keeps the larger of the two in magnitude, per
+feature), and
+
+$$w \leftarrow w + \alpha\, \delta\, \mathrm{scale} \odot e$$
+
+with $\alpha / \phi^\top \phi$ in place of $\alpha$ under ``normalize_alpha``.
 
 With ``alpha_bound``, alpha adapts (Dabney & Barto, "Adaptive Step-Size for Online Temporal
 Difference Learning", AAAI 2012): after the trace update and before the weights',
 
-    alpha = min(alpha, 1 / |sum_f scale_f e_f (gamma phi_f(s', a') - phi_f(s, a))|)
+$$\alpha \leftarrow \min\Big(\alpha, 1 \Big/ \Big|\sum_f \mathrm{scale}_f\, e_f \big(\gamma
+\phi_f(s', a') - \phi_f(s, a)\big)\Big|\Big)$$
 
 The sum is how the TD error of (s, a) changes per unit of step: delta becomes
 delta (1 + alpha sum), so a larger alpha would overshoot the target (and, with the sum above

@@ -2,7 +2,7 @@
 
 The compiled-step contract
 --------------------------
-Each task module defines, per variant, two numba ``@njit`` functions over a float64 state array::
+Each task module defines, per variant, two numba ``@njit`` functions over a float64 state array:
 
     step(state: float64[::1], action: int64) -> (next_state: float64[::1], reward: float64,
                                                  terminated: bool)

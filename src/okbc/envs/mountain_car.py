@@ -1,7 +1,7 @@
 """Mountain Car: drive an under-powered car up the right hill of a valley.
 
 State ``(x, v)``: position in [-1.2, 0.6], velocity in [-0.07, 0.07]. Actions: 0 push left,
-1 no push, 2 push right. Each step::
+1 no push, 2 push right. Each step:
 
     v <- clip(v + ((a - 1) * 0.001 + cos(3 x) * (-0.0025)), -0.07, 0.07)
     x <- clip(x + v, -1.2, 0.6);  if x == -1.2 and v < 0: v <- 0   (inelastic left wall)

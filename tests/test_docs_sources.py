@@ -90,19 +90,21 @@ def test_every_heading_of_a_page_renders_as_one(site):
 
 
 def test_the_site_fetches_nothing_from_the_network(site):
-    remote = re.compile(r"""(?:src|href)=["']https?://|@import url\(["']?https?://""")
-    fetching = {}
-    for path in [*site.rglob("*.html"), *site.rglob("*.css")]:
-        if "assets/javascripts/lunr" in str(path):
-            continue
-        found = [m for m in remote.findall(path.read_text(errors="replace"))]
-        links = [f for f in found if "href" in f]
-        if len(found) > len(links):  # a script, an image, a stylesheet or a font
-            fetching[str(path.relative_to(site))] = found
-    assert not fetching
-    assert "fonts.googleapis" not in (site / "index.html").read_text()
+    """No script, stylesheet, font, image or frame from another host (links a reader follows,
+    <a href>, are not fetches)."""
+    fetch = re.compile(
+        r"""<(?:script|link|img|iframe|source|video|audio)\b[^>]*\b(?:src|href)=["']?(?:https?:)?//"""
+        r"""|url\(["']?(?:https?:)?//|@import\s+["'](?:https?:)?//""",
+        re.I,
+    )
+    fetching = {
+        str(path.relative_to(site)): fetch.findall(path.read_text(errors="replace"))[:3]
+        for path in [*site.rglob("*.html"), *site.rglob("*.css")]
+    }
+    assert not {page: found for page, found in fetching.items() if found}
 
 
 def test_api_cross_references_are_links(site):
     agents = (site / "api" / "agents" / "index.html").read_text()
-    assert 'href="#okbc.agents.base.LinearAgent"' in agents  # :class:`~...LinearAgent`
+    # LinearAgent.load's docstring says :meth:`save`: resolved in its class, a link
+    assert re.search(r'written by <a [^>]*href="#okbc\.agents\.base\.LinearAgent\.save"', agents)

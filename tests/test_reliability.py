@@ -358,6 +358,21 @@ def test_a_progress_display_drops_itself_after_its_first_failure():
     assert stream.writes == 1
 
 
+def test_a_dropped_display_stays_dropped_for_every_line_through_it():
+    # The CLI hands one display to the progress bar and to every line it says: the first
+    # failed write drops it for all of them (before, each line wrapped it anew and tried again).
+    from okbc._io import DisplayStream
+    from okbc.experiments.progress import Progress, say
+
+    stream = Broken(OSError)
+    display = DisplayStream(stream)
+    say(display, "first")
+    with Progress("x", 2, 10, display, done_runs=1, log_every=0.0) as progress:
+        progress.update(episodes=2, steps=10)
+    say(display, "last")
+    assert stream.writes == 1 and display.dropped
+
+
 def test_okbc_run_with_stderr_on_a_full_device_finishes_its_results(tmp_path):
     out = tmp_path / "run"
     with open("/dev/full", "w") as full:

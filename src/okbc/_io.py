@@ -222,8 +222,14 @@ class DisplayStream:
     call does nothing."""
 
     def __init__(self, stream: IO[str]) -> None:
-        self._stream = stream if not isinstance(stream, DisplayStream) else stream._stream
+        self._stream = stream
         self.dropped = False
+
+    @classmethod
+    def of(cls, stream: IO[str] | DisplayStream) -> DisplayStream:
+        """``stream`` as a display: itself if it is one already, so that a display dropped
+        once stays dropped for every line written through it."""
+        return stream if isinstance(stream, DisplayStream) else cls(stream)
 
     def write(self, text: str) -> int:
         if not self.dropped:

@@ -38,7 +38,7 @@ class Progress:
         log_every: float = 10.0,
     ) -> None:
         self.name, self.total_runs, self.total_episodes = name, total_runs, total_episodes
-        stream = None if stream is None else DisplayStream(stream)  # it can never fail the work
+        stream = None if stream is None else DisplayStream.of(stream)  # never fails the work
         self.stream, self.what, self.log_every = stream, what, log_every
         self.runs, self.episodes, self.steps = done_runs, done_episodes, 0
         self.done_before = done_episodes
@@ -138,4 +138,4 @@ def clock(seconds: float) -> str:
 def say(stream, text: str) -> None:
     """One line of what a command is doing, unless it is quiet (``stream=None``)."""
     if stream is not None:
-        print(text, file=DisplayStream(stream), flush=True)
+        print(text, file=DisplayStream.of(stream), flush=True)

@@ -106,7 +106,7 @@ def write_invocations(out: Path, invocations: list[dict[str, Any]]) -> None:
     try:
         atomic_write_text(out / INVOCATIONS, text + " " * TIME_ROOM)
     except OSError as exc:
-        if exc.errno != errno.ENOSPC:
+        if exc.errno not in (errno.ENOSPC, errno.EDQUOT):  # the disk or the quota is full
             raise
         rewrite_in_place(out / INVOCATIONS, text)
 

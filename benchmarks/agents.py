@@ -285,22 +285,29 @@ def start_up() -> None:
           "warm: everything loaded from the disk cache)")  # fmt: skip
 
 
-def sparse_steps(episodes: int = 20) -> None:
-    print("\nTile coding, 8 tilings, compiled path on okbc/MountainCar-v0 (target: <= 2 us/step)")
-    print(f"{'features':<22}{'learner':<26}{'active rows':>12}{'steps':>8}{'us/step':>9}")
-    for memory_size in (4096, None):
-        for learner in ("sarsa_lambda", "true_online_sarsa_lambda"):
-            made = TileCoding(memory_size=memory_size)
-            timed_agent = LEARNERS[learner](gym.make("okbc/MountainCar-v0"), made, seed=SEED)
-            timed_agent.learn(episodes=1)  # compiled outside the timing
-            records, seconds = timed(lambda a=timed_agent: a.learn(episodes=episodes))
-            size = f"{made.n_features:,}" + (" hashed" if memory_size else " exact")
-            us = 1e6 * seconds / records["steps"].sum()
-            active = made.n_tilings * made.n_actions
-            print(f"{size:<22}{learner:<26}{active:>12}{records['steps'].sum():>8}{us:>9.2f}")
+def sparse_steps(episodes: int = 100) -> None:
+    print("\nTile coding, 8 tilings, compiled path (targets: <= 2 us/step; within 1.5x of 512 "
+          "features on the same task, to 65,536 hashed and to exact tiles)")  # fmt: skip
+    print(f"{'task':<16}{'features':<22}{'learner':<26}{'active rows':>12}{'steps':>8}"
+          f"{'us/step':>9}{'/ 512':>7}")  # fmt: skip
+    cases = {"MountainCar-v0": (None, (512, 4096, 65536, None)),
+             "CartPole-v1": (CARTPOLE_BOUNDS, (512, 65536, None))}  # fmt: skip
+    for learner in ("sarsa_lambda", "true_online_sarsa_lambda"):
+        for task, (bounds, memory_sizes) in cases.items():
+            smallest = None
+            for memory_size in memory_sizes:
+                made = TileCoding(memory_size=memory_size, state_bounds=bounds)
+                timed_agent = LEARNERS[learner](gym.make(f"okbc/{task}"), made, seed=SEED)
+                timed_agent.learn(episodes=1)  # compiled outside the timing
+                records, seconds = timed(lambda a=timed_agent: a.learn(episodes=episodes))
+                size = f"{made.n_features:,}" + (" hashed" if memory_size else " exact")
+                us = 1e6 * seconds / records["steps"].sum()
+                smallest = smallest or us
+                active = made.n_tilings * made.n_actions
+                print(f"{task:<16}{size:<22}{learner:<26}{active:>12}"
+                      f"{records['steps'].sum():>8}{us:>9.2f}{us / smallest:>7.2f}")  # fmt: skip
 
 
-@njit
 def _libm_exp(x, out):
     for i in range(x.shape[0]):
         out[i] = math.exp(x[i])

@@ -107,6 +107,7 @@ def fourier_transition(terminated):
         s_next,
         terminated,
         0.0,
+        K.new_journal(0),
         record,
         settings(gamma=1.0, lam=0.9, alpha=0.1),
         np.zeros(1, np.uint64),

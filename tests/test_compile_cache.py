@@ -1,5 +1,6 @@
-"""The specialised episode kernels are cached on disk, one entry per specialisation: two tasks
-whose kernels have identical numba signatures load their own code in a new process."""
+"""The specialised episode kernels are cached on disk, one entry per basis and learner that
+serves every task (each task's functions called through pointers): two tasks run their own
+dynamics from it, in the process that compiled it and in a new one that loads it."""
 
 from __future__ import annotations
 
@@ -27,7 +28,7 @@ print(json.dumps(steps, default=float))
 """
 
 
-def test_each_specialisation_has_its_own_cache_entry_and_a_new_process_loads_it(tmp_path):
+def test_one_cache_entry_serves_every_task_and_a_new_process_loads_it(tmp_path):
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
     runs = []
     for _ in range(2):  # the first compiles and writes the cache, the second reads it
@@ -43,7 +44,9 @@ def test_each_specialisation_has_its_own_cache_entry_and_a_new_process_loads_it(
         runs[1]["okbc/MountainCar-RLGlue-v0 compiled"] != runs[1]["okbc/Acrobot-RLGlue-v0 compiled"]
     )
     indexes = {p.name.split("-")[0] for p in tmp_path.rglob("*run_episode_*.nbi")}
-    assert len(indexes) == 2  # one per task: never shared
+    assert len(indexes) == 1  # the task is not compiled in: both share it
+    for task in ("mountain_car", "acrobot"):
+        assert list(tmp_path.rglob(f"{task}.step_rlglue-*.nbi")), task
 
 
 def test_a_comment_or_docstring_keeps_the_code_digest_and_code_does_not():

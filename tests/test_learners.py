@@ -5,6 +5,7 @@ callbacks can stop learning, and the CLI and ``okbc info`` know every learner.""
 from __future__ import annotations
 
 import json
+import tracemalloc
 
 import gymnasium as gym
 import numpy as np
@@ -276,6 +277,45 @@ def test_the_compiled_path_restores_too():
         for name, array in before.items():
             if name != "w":
                 np.testing.assert_array_equal(every_array(agent)[name], array, err_msg=name)
+
+
+TRACING = [name for name, cls in LEARNERS.items() if cls.trace_names]
+
+
+@pytest.mark.parametrize("learner", TRACING)
+@pytest.mark.parametrize("memory_size", [65536, 16])  # the journal stays a list; it fills up
+def test_over_a_fixed_basis_the_journal_restores_every_array(learner, memory_size):
+    """Over a fixed basis the snapshot copies no weight or trace: the episode's journal notes
+    each weight before the first update that may change it, the trace list the traces."""
+    env = HugeRewardFrom(make_env("okbc/MountainCar-RLGlue-v0", 500), step=60)
+    basis = BASES["tile_coding"](n_tilings=4, n_tiles=4, memory_size=memory_size)
+    agent = LEARNERS[learner](env, basis, seed=3, alpha=0.002, epsilon=0.05)
+    agent.learn(episodes=3)
+    before = {k: v.copy() for k, v in every_array(agent).items()}
+    env.armed_at = agent.episodes_done
+    with pytest.raises(DivergenceError):
+        agent.learn(episodes=1)
+    rows = agent._journal[0]
+    assert (rows[0] > 12) if memory_size == 65536 else (rows[0] == -1)  # which way it went
+    after = every_array(agent)
+    for name, array in before.items():
+        np.testing.assert_array_equal(after[name], array, err_msg=name)
+
+
+def test_an_episode_over_a_fixed_basis_copies_nothing_of_its_size():
+    """Exact tile coding on CartPole-v1 has 309k features: its episodes of ~10 steps touch a
+    few hundred. Before the journal, every episode copied the weights, step sizes and traces
+    (about 7 MB) for the divergence restore and cleared every trace."""
+    basis = BASES["tile_coding"](state_bounds=CartPole.state_bounds)
+    agent = LEARNERS["sarsa_lambda"](gym.make("okbc/CartPole-v1"), basis, seed=0, alpha=0.1)
+    agent.learn(episodes=2)
+    tracemalloc.start()
+    try:
+        agent.learn(episodes=5)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert agent.w.nbytes > 2_000_000 and peak < agent.w.nbytes / 20
 
 
 @pytest.mark.parametrize("learner", LEARNERS)

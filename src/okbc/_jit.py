@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import numba
-from numba.core import sigutils
+from numba.core import sigutils, types
 from numba.core.caching import FunctionCache
 
 from okbc._warn import warn
@@ -66,12 +66,28 @@ class RepairingCache(FunctionCache):
         )
 
 
+def compile_unliteral(dispatcher) -> None:
+    """Make numba compile ``dispatcher`` for its arguments' plain types when another compiled
+    function calls it: numba would compile a copy per literal value passed (``f(x, -1)``,
+    ``f(x, True)``, ``k = 1; f(k)``: ``Literal[int](-1)``, ``Literal[bool](True)``), each a
+    whole compile (0.3-1.4 s of a cold start for the learners' updates) with the same code."""
+    template = dispatcher.get_call_template
+
+    def get_call_template(args, kws):
+        plain = {k: types.unliteral(v) for k, v in kws.items()}
+        return template(tuple(types.unliteral(a) for a in args), plain)
+
+    dispatcher.get_call_template = get_call_template
+
+
 def njit(**options) -> Callable[[Callable], Any]:
-    """``numba.njit(**options)``; with ``cache=True`` the cache is a :class:`RepairingCache`."""
+    """``numba.njit(**options)``, compiled once per plain signature
+    (:func:`compile_unliteral`); with ``cache=True`` the cache is a :class:`RepairingCache`."""
     cache = options.pop("cache", False)
 
     def decorate(function: Callable) -> Any:
         dispatcher = numba.njit(**options)(function)
+        compile_unliteral(dispatcher)
         if cache:
             dispatcher._cache = RepairingCache(dispatcher.py_func)
         return dispatcher

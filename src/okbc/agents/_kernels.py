@@ -8,7 +8,9 @@ same numbers on both:
 * :func:`transition` - one environment transition: next features and action (Algorithm 1,
   lines 3-4), the basis's visit (lines 5-12), the learner's update (line 13), the basis's
   discovery from its TD error, and, for a learner that remembers transitions, relearning
-  from them when the basis has changed (:func:`relearn`);
+  from them when the basis has changed (:func:`relearn`); before each update, the weights it
+  may change enter the episode's journal (:func:`journal_weights`), which restores them after
+  a divergence;
 * :func:`make_room` - the one place where capacity grows: the basis, the weights, the step
   sizes, the learner's own arrays and the feature buffers, together, by doubling;
 * :func:`run_episode` - the compiled path: a whole episode, the task's dynamics included.
@@ -23,9 +25,12 @@ The templates call three families of kernels by name, bound by :func:`specialize
   ``exploration``, ``remember``, ``recall``, ``relearn``;
 * the task's ``step`` and ``observe`` (:mod:`okbc.envs._base`), for ``run_episode`` only.
 
-:func:`specialize` compiles a copy of the templates in which these names are one basis's,
-one learner's and one task's functions, so every call is direct (a function passed as an
-argument costs microseconds of dispatch per call). ``phi`` arrays have shape
+:func:`specialize` compiles a copy of the templates in which the first two families are one
+basis's and one learner's functions, so every call is direct (a function passed as an
+argument costs microseconds of dispatch per call). The task is not compiled in: every task has
+the same ``step`` and ``observe`` signatures, so ``run_episode`` calls them through function
+pointers (:func:`task_functions`, about 20 ns a step) and one compiled episode per basis and
+learner serves every task and variant. ``phi`` arrays have shape
 (capacity, n_actions); each travels with its ``active`` list of rows
 (:mod:`okbc.bases.base`), and every sum over features runs over that list.
 """
@@ -42,6 +47,10 @@ from types import SimpleNamespace
 from typing import Any, NamedTuple
 
 import numpy as np
+from numba.core import cgutils
+from numba.core import types as nbtypes
+from numba.experimental.function_type import _get_jit_address
+from numba.extending import intrinsic
 
 from okbc import _source
 from okbc._jit import njit
@@ -61,6 +70,58 @@ COMMON_SETTINGS = (
     ("cluster_first", np.bool_),  # Algorithm 1's order: adapt the basis, then the update
     ("room", np.int64),  # the basis's room: rows one transition may create
 )
+
+# Every task's compiled functions (okbc.envs._base): step(state, action) -> (state, reward,
+# terminated) and observe(state) -> observation, states and observations float64[::1].
+TASK_STATE = nbtypes.float64[::1]
+TASK_STEP = nbtypes.FunctionType(
+    nbtypes.Tuple((TASK_STATE, nbtypes.float64, nbtypes.boolean))(TASK_STATE, nbtypes.int64)
+)
+TASK_OBSERVE = nbtypes.FunctionType(TASK_STATE(TASK_STATE))
+
+
+def _function_at(function_type):
+    """A numba intrinsic that makes a first-class function of ``function_type`` from the
+    address of a compiled function of that signature (numba's own calling convention, as
+    :func:`task_functions` reads it). numba's own conversion of a function object costs about
+    100 us per call from Python, every episode; an address is an int64 like any other."""
+
+    @intrinsic
+    def function_at(typingctx, address):
+        def codegen(context, builder, signature, args):
+            function = cgutils.create_struct_proxy(function_type)(context, builder)
+            function.c_addr = cgutils.voidptr_t(None)
+            function.py_addr = cgutils.voidptr_t(None)
+            function.jit_addr = builder.inttoptr(args[0], cgutils.voidptr_t)
+            return function._getvalue()
+
+        return function_type(nbtypes.int64), codegen
+
+    return function_at
+
+
+step_at, observe_at = _function_at(TASK_STEP), _function_at(TASK_OBSERVE)
+
+
+@functools.cache
+def task_functions(step, observe) -> np.ndarray:
+    """The addresses of a task's compiled ``step`` and ``observe`` (compiled for, or loaded
+    from the disk cache at, the signatures every task has), for :func:`run_episode`. The
+    dispatchers are module-level functions, so the code they point to stays loaded."""
+    addresses = []
+    for dispatcher, function_type in ((step, TASK_STEP), (observe, TASK_OBSERVE)):
+        signature = function_type.signature
+        compiled = dispatcher.get_compile_result(signature)
+        if compiled.signature.return_type != signature.return_type:
+            raise TypeError(
+                f"a compiled task's {dispatcher.py_func.__qualname__} returns "
+                f"{compiled.signature.return_type}, not {signature.return_type} "
+                "(okbc.envs._base: step -> (float64[::1] state, float reward, bool "
+                "terminated), observe -> float64[::1])"
+            )
+        addresses.append(_get_jit_address(dispatcher, signature))
+    return np.array(addresses, dtype=np.int64)
+
 
 # What one episode reports, filled by the templates on both paths: adding a metric is a field
 # here and its line in record_step. The last three are for the agent's own checks, not records:
@@ -250,6 +311,60 @@ def untrace(e, traced, k):
 
 
 @njit(cache=True)
+def clear_traces(e, traced):
+    """Zero every trace and empty the trace list: only the listed features carry one (the
+    list holds exactly them), so an episode's start costs what the last episode touched; a list
+    marked as holding every feature (count -1) clears them all."""
+    if traced[0] < 0:
+        for f in range(e.shape[0]):
+            e[f] = 0.0
+    else:
+        for k in range(1, traced[0] + 1):
+            e[traced[k]] = 0.0
+    traced[0] = 0
+
+
+def new_journal(capacity: int) -> tuple:
+    """An episode journal (:func:`journal_weights`) for ``capacity`` features, off until its
+    count is set to 0; ``new_journal(0)`` is one that stays off."""
+    return (
+        np.full(capacity + 1, -1, dtype=np.int64),  # rows, count first
+        np.zeros(capacity),  # values
+        np.zeros(capacity, dtype=np.int64),  # marks
+        np.zeros(1, dtype=np.int64),  # epoch
+    )
+
+
+@njit(cache=True)
+def journal_weights(journal, w, active, n):
+    """Before an update over ``active``'s rows, note the weights it may change for the first
+    time this episode, so that a divergence restores them (:class:`LinearAgent`'s journal).
+
+    ``journal`` is (rows, values, marks, epoch): ``rows`` lists the noted features (count
+    first), ``values[f]`` holds w[f] as the episode found it, and ``marks[f] == epoch[0]`` says
+    f is noted. Once most features are noted (a dense basis: at the first update), every
+    weight is copied instead and the count is -1: the journal then holds all of w. A count of
+    -1 at the start (a learner or basis the journal does not serve) turns it off.
+    """
+    rows, values, marks, epoch = journal
+    if rows[0] < 0:
+        return
+    if 2 * (rows[0] + active[0]) > n:
+        for f in range(n):
+            if marks[f] != epoch[0]:
+                values[f] = w[f]
+        rows[0] = -1
+        return
+    for k in range(1, active[0] + 1):
+        f = active[k]
+        if marks[f] != epoch[0]:
+            marks[f] = epoch[0]
+            values[f] = w[f]
+            rows[0] += 1
+            rows[rows[0]] = f
+
+
+@njit(cache=True)
 def select_action(q, epsilon, rng):
     """Greedy in Q (Algorithm 1, line 4) with ties broken at random; epsilon-greedy if > 0."""
     n_actions = q.shape[0]
@@ -370,6 +485,7 @@ def transition(
     s_next,
     terminated,
     last_delta,
+    journal,
     record,
     settings,
     rng,
@@ -384,6 +500,7 @@ def transition(
     update it discovers from this one's, at (s, a), and phi(s', .) is recomputed if it did.
     """
     if terminated:
+        journal_weights(journal, w, active_s, n)
         delta = learner_update(
             learner, w, scale, phi_s, active_s, a, phi_next, active_next, -1, q, False, n,
             reward, True, settings,
@@ -404,11 +521,13 @@ def transition(
             basis, n, s_next, a_next, phi_next, active_next, q, w, last_delta, settings, rng,
             s, phi_s, active_s,
         )  # fmt: skip
+        journal_weights(journal, w, active_s, n)
         delta = learner_update(
             learner, w, scale, phi_s, active_s, a, phi_next, active_next, a_next, q,
             not changed, n, reward, False, settings,
         )  # fmt: skip
     else:  # q is Q(s', .) of these features and weights: the update comes first
+        journal_weights(journal, w, active_s, n)
         delta = learner_update(
             learner, w, scale, phi_s, active_s, a, phi_next, active_next, a_next, q, True, n,
             reward, False, settings,
@@ -476,6 +595,7 @@ def make_room(basis, max_features, w, scale, learner, phi_s, active_s, phi_next,
 
 
 def run_episode(
+    task,
     basis,
     n,
     max_features,
@@ -492,16 +612,19 @@ def run_episode(
     state,
     obs,
     max_steps,
+    journal,
     record,
     settings,
     rng,
 ):
-    """A whole episode inside numba, from the task's ``state`` with first observation ``obs``.
+    """A whole episode inside numba, from the task's ``state`` with first observation ``obs``;
+    ``task`` holds the addresses of its ``step`` and ``observe`` (:func:`task_functions`).
 
     Fills ``record``; returns (status, n, basis, w, scale, learner, phi_s, active_s, phi_next,
     active_next, state): the arrays are new objects when the basis grew. ``max_steps`` < 0: no
     cap.
     """
+    task_step, task_observe = step_at(task[0]), observe_at(task[1])
     s = scale_state(obs, lo, span)
     if is_full(n, w.shape[0], max_features, settings[0].room):
         basis, w, scale, learner, phi_s, active_s, phi_next, active_next = make_room(
@@ -535,6 +658,7 @@ def run_episode(
             s_next,
             terminated,
             delta,
+            journal,
             record,
             settings,
             rng,
@@ -566,15 +690,14 @@ def _unbound(*args):
 features = refresh = adapt = basis_grow = discover = _unbound
 learner_begin = learner_update = learner_grow = learner_exploration = _unbound
 learner_remember = learner_recall = learner_relearn = _unbound
-task_step = task_observe = _unbound
 _TEMPLATES = (visit, begin_episode, transition, relearn, make_room, run_episode)
 
 
 @functools.cache
-def specialize(basis: BasisKernels, learner: LearnerKernels, task=None) -> SimpleNamespace:
-    """The templates compiled for one basis's and one learner's kernels and, for
-    ``.run_episode``, one task's ``(step, observe)``: ``.begin_episode``, ``.transition``,
-    ``.make_room``, ``.run_episode`` (each compiled on its first call, then cached on disk).
+def specialize(basis: BasisKernels, learner: LearnerKernels) -> SimpleNamespace:
+    """The templates compiled for one basis's and one learner's kernels: ``.begin_episode``,
+    ``.transition``, ``.make_room``, ``.run_episode`` (each compiled on its first call, then
+    cached on disk; ``run_episode`` serves every task).
 
     numba's disk cache tells functions apart by name and signature, and a specialised copy
     has its template's signature: each copy is named after the kernels it binds and okbc's
@@ -590,8 +713,6 @@ def specialize(basis: BasisKernels, learner: LearnerKernels, task=None) -> Simpl
         discover=basis.discover,
     )
     bound.update({f"learner_{name}": kernel for name, kernel in learner._asdict().items()})
-    if task is not None:
-        bound.update(task_step=task[0], task_observe=task[1])
     namespace.update(bound)
     names = sorted(f"{k}={v.py_func.__module__}.{v.py_func.__qualname__}" for k, v in bound.items())
     # A basis or learner of the user's own, outside okbc, is inlined too: its module's code

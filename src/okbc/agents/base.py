@@ -17,7 +17,10 @@ A learner is one module: its numba kernels (:class:`okbc.agents._kernels.Learner
 * ``array_names`` and ``new_arrays(capacity)``: its own arrays by name (traces, statistics),
   and ``scratch_names``, those of them that hold nothing to save (a trace list: rebuilt empty on
   load, never read from a file); ``check_arrays`` refuses values of a loaded file that its
-  kernels may not be given (an index out of range);
+  kernels may not be given (an index out of range); ``trace_names``, for a learner whose update
+  changes only the weights and traces of the features on its trace list ``traced`` (which
+  holds exactly those whose traces are not 0): its traces, cleared and restored through the
+  list, and its weights journalled, so that over a fixed basis an episode costs what it touches;
 * its constructor: its settings, validated there, stored under their own names (they are what
   ``get_params``, ``save`` and ``okbc info`` report).
 
@@ -49,7 +52,7 @@ from okbc._warn import warn
 from okbc.agents import _file
 from okbc.agents import _kernels as K
 from okbc.bases import BASES, Basis
-from okbc.bases.base import UnboundedSpaceError, scale_state
+from okbc.bases.base import FixedBasis, UnboundedSpaceError, scale_state
 from okbc.envs import OkbcEnv
 from okbc.envs._base import CompiledTask
 from okbc.validation import MAX_COUNT, check_bool, check_choice, check_in_range, check_int
@@ -119,6 +122,7 @@ class LinearAgent:
     settings_fields: ClassVar[tuple[tuple[str, Any], ...]]
     array_names: ClassVar[tuple[str, ...]]
     scratch_names: ClassVar[tuple[str, ...]] = ()
+    trace_names: ClassVar[tuple[str, ...]] = ()
 
     def __init__(
         self,
@@ -205,6 +209,12 @@ class LinearAgent:
         self._episode = K.specialize(self.basis.kernels, self.kernels)
         self._new_features(capacity)
         self._q = np.zeros(self.basis.n_actions)
+        # The weights' journal (K.journal_weights): the snapshot before each episode then
+        # copies nothing of size capacity. Over a fixed basis only (a growing one replaces the
+        # arrays as it grows, and its snapshot copies them anyway), for a learner that changes
+        # only the weights it traces.
+        self._journals = bool(self.trace_names) and isinstance(self.basis, FixedBasis)
+        self._journal = K.new_journal(capacity if self._journals else 0)
 
     def _new_features(self, capacity: int) -> None:
         """Empty feature buffers: (phi_s, active_s, phi_next, active_next)."""
@@ -316,7 +326,7 @@ class LinearAgent:
             record["lowest"], record["highest"] = np.inf, -np.inf
             run = self._compiled_episode if self._compiled is not None else self._generic_episode
             diverged = run(obs, settings, record, max_episode_steps)
-            if not diverged and not np.isfinite(self.w[: self.basis.n_features]).all():
+            if not diverged and not self._weights_finite(snapshot):
                 diverged = True
             if diverged:
                 self._restore(snapshot)
@@ -429,8 +439,8 @@ class LinearAgent:
         raw = self.env.unwrapped
         caps = [c for c in (task.max_steps, cap) if c is not None]
         max_steps = min(caps) if caps else -1
-        run_episode = K.specialize(b.kernels, self.kernels, (task.step, task.observe)).run_episode
-        status, n, b.state, self.w, self.scale, learner, *phi, state = run_episode(
+        status, n, b.state, self.w, self.scale, learner, *phi, state = self._episode.run_episode(
+            K.task_functions(task.step, task.observe),
             b.state,
             b.n_features,
             b.max_features,
@@ -444,6 +454,7 @@ class LinearAgent:
             raw.state.copy(),
             obs,
             max_steps,
+            self._journal,
             record,
             settings,
             self._rng,
@@ -486,6 +497,7 @@ class LinearAgent:
                 s_next,
                 bool(terminated),
                 delta,
+                self._journal,
                 record,
                 settings,
                 self._rng,
@@ -509,21 +521,58 @@ class LinearAgent:
             self._phi = tuple(phi)
 
     def _snapshot(self) -> dict[str, Any]:
-        """Copies of every array the agent learns, to restore after a divergence."""
+        """What restores the agent after a divergence: copies of every array the agent learns,
+        or, with the journal, of what the episode may change before it changes it (the weights,
+        by the journal; the traces, by their list). ``scale`` is never written in place (it
+        grows into a new array): a reference keeps it."""
         b = self.basis
+        rows, _, _, epoch = self._journal
+        rows[0] = 0 if self._journals else -1
+        epoch[0] += 1
+        if self._journals:
+            listing = (*self.trace_names, "traced")
+            learner = {k: v.copy() for k, v in self.arrays.items() if k not in listing}
+            traced = self.arrays["traced"]
+            listed = traced[1 : traced[0] + 1].copy() if traced[0] >= 0 else slice(None)
+            traces = {k: self.arrays[k][listed].copy() for k in self.trace_names}
+            learner["traced"] = traced[: max(traced[0], 0) + 1].copy()
+        else:
+            learner, listed, traces = {k: v.copy() for k, v in self.arrays.items()}, None, {}
         return {
             "basis": b.snapshot(),
             "n_features": b.n_features,
-            "w": self.w.copy(),
-            "scale": self.scale.copy(),
-            "learner": {k: v.copy() for k, v in self.arrays.items()},
+            "w": None if self._journals else self.w.copy(),
+            "scale": self.scale,
+            "learner": learner,
+            "listed": listed,
+            "traces": traces,
             "rng": self._rng.copy(),
         }
 
+    def _touched(self) -> np.ndarray | slice:
+        """The features whose weights the episode may have changed, by the journal."""
+        rows = self._journal[0]
+        return slice(None) if rows[0] < 0 else rows[1 : rows[0] + 1]
+
+    def _weights_finite(self, snapshot: dict[str, Any]) -> bool:
+        if snapshot["w"] is None:
+            return bool(np.isfinite(self.w[self._touched()]).all())
+        return bool(np.isfinite(self.w[: self.basis.n_features]).all())
+
     def _restore(self, snapshot: dict[str, Any]) -> None:
         self.basis.restore(snapshot["basis"], snapshot["n_features"])
-        self.w, self.scale, self._rng = snapshot["w"], snapshot["scale"], snapshot["rng"]
-        self.arrays = snapshot["learner"]
+        self.scale, self._rng = snapshot["scale"], snapshot["rng"]
+        if snapshot["w"] is not None:
+            self.w, self.arrays = snapshot["w"], snapshot["learner"]
+        else:  # the journal: a fixed basis, arrays of the same capacity
+            touched, values = self._touched(), self._journal[1]
+            self.w[touched] = values[touched]
+            for name in self.trace_names:  # 0 wherever the episode traced, then as they were
+                trace = self.arrays[name]
+                trace[touched] = 0.0
+                trace[snapshot["listed"]] = snapshot["traces"][name]
+            for name, saved in snapshot["learner"].items():
+                self.arrays[name][: saved.shape[0]] = saved
         self._new_features(self.w.shape[0])
 
     # -- using what was learned ----------------------------------------------------------------
@@ -712,6 +761,11 @@ class LinearAgent:
             k: scratch[k] if k in agent.scratch_names else arrays[f"learner.{k}"]
             for k in agent.array_names
         }
+        if agent.trace_names:  # the list of the features whose saved traces are not 0
+            traced = agent.arrays["traced"]
+            nonzero = np.flatnonzero(np.any([agent.arrays[k] for k in agent.trace_names], axis=0))
+            traced[0] = nonzero.size
+            traced[1 : nonzero.size + 1] = nonzero
         agent.episodes_done = meta["episodes_done"]
         agent.env = env
         agent._env_seeded = env is not None and meta["episodes_done"] > 0

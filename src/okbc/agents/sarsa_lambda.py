@@ -43,6 +43,7 @@ import numpy as np
 from okbc._jit import njit
 from okbc.agents._kernels import (
     LearnerKernels,
+    clear_traces,
     constant_exploration,
     next_value,
     q_value,
@@ -63,8 +64,7 @@ BOUND_START = 1.0  # alpha_bound's first alpha unless given one (Dabney & Barto'
 @njit(cache=True)
 def begin(arrays, settings):
     e, traced, _ = arrays  # alpha keeps its bound across episodes
-    e[:] = 0.0
-    traced[0] = 0
+    clear_traces(e, traced)
 
 
 @njit(cache=True)
@@ -180,6 +180,7 @@ class SarsaLambda(LinearAgent):
     )
     array_names = ("e", "traced", "current_alpha")
     scratch_names = ("traced",)
+    trace_names = ("e",)
 
     def __init__(
         self,

@@ -29,6 +29,7 @@ import numpy as np
 from okbc._jit import njit
 from okbc.agents._kernels import (
     LearnerKernels,
+    clear_traces,
     constant_exploration,
     next_value,
     q_value,
@@ -46,9 +47,8 @@ from okbc.validation import check_in_range
 @njit(cache=True)
 def begin(arrays, settings):
     e, q_old, traced = arrays
-    e[:] = 0.0
+    clear_traces(e, traced)
     q_old[0] = 0.0
-    traced[0] = 0
 
 
 @njit(cache=True)
@@ -132,6 +132,7 @@ class TrueOnlineSarsaLambda(LinearAgent):
     )
     array_names = ("e", "q_old", "traced")
     scratch_names = ("traced",)
+    trace_names = ("e",)
 
     def __init__(
         self,

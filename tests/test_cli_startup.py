@@ -31,4 +31,5 @@ def test_help_and_refused_arguments_import_nothing_heavy():
 
 
 def test_a_command_imports_what_it_needs():
-    assert "scipy.stats" in loaded_by(["plot", "/nonexistent-okbc-folder"])
+    # scipy.stats itself waits for the first statistic computed (okbc run computes none)
+    assert {"matplotlib", "okbc.figures"} <= set(loaded_by(["plot", "/nonexistent-okbc-folder"]))

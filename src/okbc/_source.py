@@ -28,8 +28,14 @@ LEARNING_CODE = (
 
 @functools.cache
 def digest() -> str:
-    """SHA-256 of all of okbc's modules (what names a compiled kernel): see :func:`_hash`."""
-    return _hash(_files(PACKAGE))
+    """SHA-256 of all of okbc's modules as they are written (what names a compiled kernel).
+    Their bytes, not their code (:func:`_hash`): parsing every module took a second or more of
+    every start, and numba recompiles a module whose file changed anyway."""
+    hasher = hashlib.sha256()
+    for path in _files(PACKAGE):
+        hasher.update(path.relative_to(PACKAGE).as_posix().encode() + b"\0")
+        hasher.update(path.read_bytes())
+    return hasher.hexdigest()
 
 
 @functools.cache

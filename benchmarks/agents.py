@@ -22,7 +22,7 @@
 7. The vectorised functions of ``okbc._vecmath`` against libm's, per call, in numba passes
    over the arguments the kernels see: exp(-q) and cos(pi t).
 
-    python benchmarks/agents.py [--episodes N]
+    python benchmarks/agents.py [--episodes N] [--sections compare_paths,sparse_steps,...]
 """
 
 from __future__ import annotations
@@ -308,6 +308,7 @@ def sparse_steps(episodes: int = 100) -> None:
                       f"{records['steps'].sum():>8}{us:>9.2f}{us / smallest:>7.2f}")  # fmt: skip
 
 
+@njit
 def _libm_exp(x, out):
     for i in range(x.shape[0]):
         out[i] = math.exp(x[i])
@@ -348,17 +349,27 @@ def math_functions(repeats: int = 200) -> None:
         print(f"  {name:<26}{costs[0]:>7.2f} ns |{costs[1]:>6.2f} ns |{costs[0] / costs[1]:>5.1f}x")
 
 
+SECTIONS = {
+    "compare_paths": compare_paths,
+    "learner_rates": learner_rates,
+    "cost_per_step": cost_per_step,
+    "against_c": against_c,
+    "sparse_steps": sparse_steps,
+    "math_functions": math_functions,
+    "start_up": start_up,
+}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=5)
+    parser.add_argument("--sections", default=",".join(SECTIONS), help="comma-separated, in order")
     args = parser.parse_args()
-    compare_paths(args.episodes)
-    learner_rates(args.episodes)
-    cost_per_step()
-    against_c()
-    sparse_steps()
-    math_functions()
-    start_up()
+    for name in args.sections.split(","):
+        if name not in SECTIONS:
+            parser.error(f"--sections: {name!r} is not one of {', '.join(SECTIONS)}")
+        section = SECTIONS[name]
+        section(args.episodes) if name in ("compare_paths", "learner_rates") else section()
 
 
 if __name__ == "__main__":

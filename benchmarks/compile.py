@@ -30,13 +30,13 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 RUN = ["run", "--episodes", "5", "--runs", "1"]
+TRUE_ONLINE = "true_online_sarsa_lambda"
 STEPS = [  # (label, arguments); each after the previous ones, in one cache
     ("cold: first run", [*RUN, "--task", "mountain_car"]),
     ("warm: the same", [*RUN, "--task", "mountain_car"]),
     ("new task (acrobot)", [*RUN, "--task", "acrobot"]),
     ("new variant (gymnasium)", [*RUN, "--task", "mountain_car", "--variant", "gymnasium"]),
-    ("new learner (true online)", [*RUN, "--task", "mountain_car", "--learner",
-                                   "true_online_sarsa_lambda"]),  # fmt: skip
+    ("new learner (true online)", [*RUN, "--task", "mountain_car", "--learner", TRUE_ONLINE]),
     ("okbc --help", ["--help"]),
 ]
 

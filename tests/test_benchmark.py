@@ -22,7 +22,13 @@ from okbc.experiments.config import Experiment
 from okbc.experiments.statistics import conservative_bound, holm, interval_text
 from okbc.experiments.sweep import load_sweep
 
-TINY = Protocol("test", tuning_runs=2, report_runs=3, confirmation_runs=2, max_episodes=None)
+# Small bootstraps across tasks: what the tests check of the aggregate is its structure and
+# which method it ranks where, not its intervals' last digits (the full protocol's took 80%
+# of these tests' time).
+TINY = Protocol(
+    "test", tuning_runs=2, report_runs=3, confirmation_runs=2, max_episodes=None,
+    bootstrap_reps=200, improvement_reps=50,
+)  # fmt: skip
 TASKS = (
     Task("mountain_car", "mountain_car", "rlglue", 4, {"max_steps": 2000}, "tiny Mountain Car"),
     Task("cartpole_rlglue_reward", "cartpole", "rlglue", 4, {"max_steps": 300}, "tiny Cart-Pole"),

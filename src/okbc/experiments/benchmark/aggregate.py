@@ -20,8 +20,6 @@ NORMALISATION = (
     "task, 1 at the best's, among the methods aggregated (the report block's means, for both "
     "blocks); a run may fall outside [0, 1]"
 )
-REPS = 2000  # bootstrap resamples of the IQM and the mean, and of the profiles
-IMPROVEMENT_REPS = 500  # per pair of methods: 240 pairs at 2,000 take about 13 minutes
 PROFILE_TAUS = np.linspace(-0.5, 1.5, 81)  # normalised score thresholds of the profiles
 SEED = 0  # the bootstraps' generator: the same numbers from the same runs
 
@@ -73,8 +71,8 @@ def aggregate(
     per_run: dict[str, dict[str, np.ndarray]],
     higher_is_better: dict[str, bool],
     confirmation: dict[str, dict[str, np.ndarray]] | None = None,
-    reps: int = REPS,
-    improvement_reps: int = IMPROVEMENT_REPS,
+    reps: int = 2000,
+    improvement_reps: int = 500,
 ) -> dict[str, Any]:
     """IQM and mean with intervals, performance profiles and probabilities of improvement of
     the methods that ran on every task of ``per_run`` (``per_run[task][method]``: per-run

@@ -41,6 +41,11 @@ class Protocol:
     confirmation_runs: int = 0  # 0: no confirmation block
     max_episodes: int | None = None  # None: each task's own
     settings_per_method: int | None = None  # None: the whole grid; else evenly spaced ones
+    # rliable's stratified bootstrap resamples across tasks: of the IQM, the mean and the
+    # profiles, and per pair of methods of the probability of improvement (240 pairs at 2,000
+    # took about 13 minutes)
+    bootstrap_reps: int = 2000
+    improvement_reps: int = 500
 
     def grid(self, m: Method) -> list[dict]:
         """The settings of ``m`` that this protocol tries."""

@@ -497,4 +497,6 @@ def across_tasks(suite: Suite, blocks: dict) -> dict | None:
         per_run(results),
         {t.key: t.higher_is_better for t in tasks},
         per_run(confirmation) if confirmation else None,
+        reps=suite.protocol.bootstrap_reps,
+        improvement_reps=suite.protocol.improvement_reps,
     )

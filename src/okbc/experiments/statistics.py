@@ -47,6 +47,7 @@ def _difference(x, y, axis=-1):
 def _interval(data: tuple, statistic) -> tuple[float, float]:
     """A bootstrap interval: BCa, else percentile where BCa is undefined, else the point."""
     from scipy import stats  # imported here: 1-2 s that okbc run needs only here
+
     point = float(statistic(*data))
     if all(np.ptp(d) == 0 for d in data):
         return point, point  # no spread: every resample gives the same value
@@ -119,6 +120,7 @@ def curve_band(values: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per column of (runs, episodes) ``values``: the mean over runs and a bootstrap 95%
     percentile band (the figures' shading; BCa per episode would cost far more)."""
     from scipy import stats
+
     values = np.asarray(values, dtype=float)
     mean = values.mean(axis=0)
     if values.shape[0] < 2:
@@ -164,6 +166,7 @@ def compare(a: np.ndarray, b: np.ndarray, higher_is_better: bool) -> Comparison:
     BCa interval can end just short of 0 while the permutation p is 0.3.
     """
     from scipy import stats
+
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     if min(a.size, b.size) < 2 or not (np.isfinite(a).all() and np.isfinite(b).all()):
         raise ValueError("compare needs at least two finite per-run values on each side")

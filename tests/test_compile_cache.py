@@ -57,3 +57,24 @@ def test_a_comment_or_docstring_keeps_the_code_digest_and_code_does_not():
     assert code_of(source) == code_of("def f(x):\n    return 2 * x\n")
     assert code_of(source) != code_of("def f(x):\n    return 3 * x\n")
     assert code_of(source) != code_of('def f(x):\n    y = "Twice x."\n    return 2 * x\n')
+
+
+def test_a_task_whose_step_returns_other_types_is_refused_by_name():
+    """The compiled episode calls a task's step through a pointer of one signature: a step
+    that returns another type (a float32 state) would be read as the wrong bytes."""
+    import numba
+    import numpy as np
+    import pytest
+
+    from okbc.agents import _kernels as K
+
+    @numba.njit
+    def float32_step(state, action):
+        return state.astype(np.float32), -1.0, False
+
+    @numba.njit
+    def observe(state):
+        return state.copy()
+
+    with pytest.raises(TypeError, match=r"float32_step does not compile as .*float64, bool\)"):
+        K.task_functions(float32_step, observe)

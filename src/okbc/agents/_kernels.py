@@ -49,6 +49,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numba.core import cgutils
 from numba.core import types as nbtypes
+from numba.core.errors import TypingError
 from numba.experimental.function_type import _get_jit_address
 from numba.extending import intrinsic
 
@@ -111,14 +112,14 @@ def task_functions(step, observe) -> np.ndarray:
     addresses = []
     for dispatcher, function_type in ((step, TASK_STEP), (observe, TASK_OBSERVE)):
         signature = function_type.signature
-        compiled = dispatcher.get_compile_result(signature)
-        if compiled.signature.return_type != signature.return_type:
+        try:  # compiled with the return type declared: numba refuses another one
+            dispatcher.get_compile_result(signature)
+        except TypingError as exc:
             raise TypeError(
-                f"a compiled task's {dispatcher.py_func.__qualname__} returns "
-                f"{compiled.signature.return_type}, not {signature.return_type} "
-                "(okbc.envs._base: step -> (float64[::1] state, float reward, bool "
-                "terminated), observe -> float64[::1])"
-            )
+                f"a compiled task's {dispatcher.py_func.__qualname__} does not compile as "
+                f"{signature} (okbc.envs._base: step -> (float64[::1] state, float reward, "
+                f"bool terminated), observe -> float64[::1]): {str(exc)[:300]}"
+            ) from None
         addresses.append(_get_jit_address(dispatcher, signature))
     return np.array(addresses, dtype=np.int64)
 

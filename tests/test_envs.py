@@ -325,7 +325,7 @@ def test_unknown_option_is_refused():
     with pytest.raises(ValueError, match=r"reward must be one of \('paper', 'rlglue'\), got 'x'"):
         CartPole(variant="rlglue", reward="x")
     with pytest.raises(ValueError, match="task must be one of"):
-        make_task("pendulum")
+        make_task("lunar_lander")
 
 
 @pytest.mark.parametrize("action", [3, -1, 1.0, "1", True, None])

@@ -80,8 +80,10 @@ def test_cli_run_writes_config_records_and_agents(tmp_path, capsys):
         "traces": "accumulating",
         "normalize_alpha": False,  # KernelClustering's preference
         "alpha_bound": False,
+        "prior_value": 0.0,
     }
     assert resolved["task"]["max_steps"] == 300 and resolved["task"]["random_start"] is False
+    assert resolved["task"]["reward_scale"] == 1.0 and resolved["task"]["reward_shift"] == 0.0
     episodes = rows(out / "episodes.csv")
     assert len(episodes) == 6
     assert list(episodes[0]) == [

@@ -3,7 +3,8 @@
 The kernel-clustering basis of Tziortziotis & Blekas (SETN 2012), the Fourier basis, SARSA(lambda)
 and the paper's three tasks, compiled with numba. ``import okbc`` registers the tasks with
 Gymnasium (see :mod:`okbc.envs`). ``okbc.evaluate_policy`` is Stable-Baselines3's, for okbc's
-agents (:func:`okbc.agents.evaluation.evaluate_policy`).
+agents (:func:`okbc.agents.evaluation.evaluate_policy`). ``okbc.make_agent(env, seed)`` is okbc's
+recommended agent for any task, with no setting (:mod:`okbc.agents.recommended`).
 """
 
 from okbc.envs import register_envs
@@ -19,4 +20,8 @@ def __getattr__(name: str):
         from okbc.agents.evaluation import evaluate_policy
 
         return evaluate_policy
+    if name == "make_agent":
+        from okbc.agents.recommended import make_agent
+
+        return make_agent
     raise AttributeError(f"module 'okbc' has no attribute {name!r}")

@@ -42,3 +42,14 @@ def uniform(state):
 def integer(state, n):
     """An integer in [0, n); the bias of scaling is below 2**-40 for the n used here."""
     return min(int(uniform(state) * n), n - 1)
+
+
+@njit(cache=True)
+def hashed_uniform(key, counter):
+    """A float in [0, 1) from ``(key, counter)`` alone (the same mixing as :func:`next_u64`):
+    a stream that a task can carry in its float64 state as two integers below 2**53, so its
+    noise is a pure function of the state."""
+    z = uint64(key) + uint64(counter + 1) * _GOLDEN
+    z = (z ^ (z >> _S30)) * _MIX1
+    z = (z ^ (z >> _S27)) * _MIX2
+    return float((z ^ (z >> _S31)) >> _S11) * _TO_UNIT

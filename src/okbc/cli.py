@@ -11,6 +11,8 @@ import sys
 from pathlib import Path
 from typing import TextIO
 
+import numpy as np
+
 # Only what parsing needs is imported here; each command imports the rest (scipy, matplotlib,
 # the runner), so that `okbc --help` and argument errors answer at once.
 from okbc._io import DisplayStream, read_toml
@@ -18,6 +20,7 @@ from okbc.agents import LEARNERS
 from okbc.bases import BASES
 from okbc.envs import ENV_IDS, RLGLUE_MAX_STEPS, TASKS, VARIANTS
 from okbc.experiments.config import (
+    AUTO,
     DEFAULT_LEARNER,
     TIME_LIMIT,
     TIME_LIMIT_HELP,
@@ -94,8 +97,20 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"TOML file: {', '.join(EXPERIMENT_KEYS)} and a [settings] table; flags override it",
     )
     run.add_argument("--task", choices=sorted(TASKS))
-    run.add_argument("--variant", choices=VARIANTS, help="default: rlglue")
-    run.add_argument("--basis", choices=sorted(BASES), help="default: kernel_clustering")
+    run.add_argument(
+        "--variant", choices=VARIANTS, help="default: rlglue, or the task's one variant"
+    )
+    run.add_argument(
+        "--env",
+        metavar="GYM_ID",
+        help="any registered Gymnasium id, okbc's or another package's, instead of --task "
+        "(default basis: auto)",
+    )
+    run.add_argument(
+        "--basis",
+        choices=[*sorted(BASES), AUTO],
+        help="default: kernel_clustering with --task, auto (okbc.make_agent's agent) with --env",
+    )
     run.add_argument("--learner", choices=sorted(LEARNERS), help=f"default: {DEFAULT_LEARNER}")
     run.add_argument(
         "--set",
@@ -218,8 +233,17 @@ def experiment_from_args(args: argparse.Namespace) -> Experiment:
         if getattr(args, key) is not None:
             config[key] = getattr(args, key)
     config["settings"] = {**config.get("settings", {}), **parse_assignments(args.settings)}
+    if args.env is not None:
+        if args.task is not None or args.variant is not None:
+            raise ValueError(
+                "--env names the task and its variant: give it without --task or --variant"
+            )
+        own = {env_id: key for key, env_id in ENV_IDS.items()}
+        config["task"], variant = own.get(args.env, (args.env, None))
+        config["variant"] = variant
+        config.setdefault("basis", AUTO)
     if "task" not in config:
-        raise ValueError("no task: give --task or a config file with task = ...")
+        raise ValueError("no task: give --task, --env or a config file with task = ...")
     config.setdefault("basis", "kernel_clustering")
     return Experiment.from_dict(config)
 
@@ -241,9 +265,12 @@ def cmd_run(args: argparse.Namespace) -> int:
         else ""
     )
     window = min(FINAL_EPISODES, exp.episodes)
+    returns = result.records["return"]
     print(
         f"{exp.name}: mean steps per episode {steps.mean():,.1f}, last {window} episodes "
-        f"{steps[:, -window:].mean():,.1f} over {steps.shape[0]} runs{diverged}; results in {out}"
+        f"{steps[:, -window:].mean():,.1f} over {steps.shape[0]} runs{diverged}; mean return "
+        f"per episode {np.nanmean(returns):,.1f}, last {window} "
+        f"{np.nanmean(returns[:, -window:]):,.1f}; results in {out}"
     )
     return 0
 
@@ -348,7 +375,7 @@ def _describe_parameters(cls) -> list[str]:
 def cmd_info(args: argparse.Namespace) -> int:
     lines = [f"Tasks (--task), variants (--variant): {' | '.join(VARIANTS)}"]
     for task, cls in TASKS.items():
-        ids = ", ".join(ENV_IDS[task, v] for v in VARIANTS)
+        ids = ", ".join(ENV_IDS[task, v] for v in cls.variants)
         summary = inspect.getdoc(sys.modules[cls.__module__]).splitlines()[0]
         lines.append(f"  {task}: {summary}")
         lines.append(f"    ids: {ids}")

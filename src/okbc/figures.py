@@ -17,11 +17,12 @@ from matplotlib.ticker import NullFormatter
 from okbc import agents
 from okbc.agents import LEARNERS
 from okbc.bases import BASES
-from okbc.experiments.config import setting_defaults
+from okbc.envs import TASKS
+from okbc.experiments.config import AUTO, setting_defaults
 from okbc.experiments.results import Results, smooth
 from okbc.experiments.statistics import curve_band
 
-TASK_TITLES = {"mountain_car": "Mountain Car", "cartpole": "Cart-Pole", "acrobot": "Acrobot"}
+TASK_TITLES = {key: cls.title for key, cls in TASKS.items()}  # else a Gymnasium id, as it is
 ACTION_NAMES = {"mountain_car": ("push left", "no push", "push right")}
 ACTION_COLOURS = ("#1f77b4", "#7f7f7f", "#d62728")
 FORMATS = ("png", "svg")
@@ -34,6 +35,8 @@ def method_label(result: Results) -> str:
     exp = result.experiment
     if exp.label:
         return exp.label
+    if exp.basis == AUTO:
+        return "okbc.make_agent"
     basis = BASES[exp.basis]
     name = f"{basis.label(exp.split_settings()['basis'])}, {LEARNERS[exp.learner].title}"
     defaults = setting_defaults(exp.task, exp.basis, exp.learner)
@@ -62,7 +65,9 @@ def panel_title(result: Results) -> str:
     exp = result.experiment
     task_settings = exp.split_settings()["task"]
     extras = "".join(f", {k}={v}" for k, v in sorted(task_settings.items()))
-    return f"{TASK_TITLES[exp.task]} ({exp.variant}{extras})"
+    inside = f"{exp.variant}{extras}".lstrip(", ")
+    title = TASK_TITLES.get(exp.task, exp.task)
+    return f"{title} ({inside})" if inside else title
 
 
 def _by_task(results: Sequence[Results]) -> dict[str, list[Results]]:

@@ -46,6 +46,23 @@ _ERRORS = (zipfile.BadZipFile, zipfile.LargeZipFile, ValueError, OSError, EOFErr
 Layout = dict[str, tuple[tuple[int, ...], np.dtype]]
 
 
+def current_prior(meta: dict, prior_value: float | str, path: Path) -> float:
+    """The prior a saved agent learns with next (meta's ``current_prior``; a file written
+    before priors existed learned with its fixed prior, 0): a finite number, equal to a fixed
+    ``prior_value``."""
+    fixed = None if isinstance(prior_value, str) else prior_value
+    value = meta.get("current_prior", 0.0 if fixed is None else fixed)
+    if not isinstance(value, int | float) or isinstance(value, bool) or not np.isfinite(value):
+        raise AgentFileError(
+            f"{path}: meta current_prior must be a finite number, got {value!r:.80}"
+        )
+    if fixed is not None and value != fixed:
+        raise AgentFileError(
+            f"{path}: meta current_prior={value!r} differs from the fixed prior_value={fixed!r}"
+        )
+    return float(value)
+
+
 class AgentFileError(ValueError):
     """A saved agent file that okbc refuses to read: it names the file and the bad field."""
 

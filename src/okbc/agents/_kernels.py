@@ -70,6 +70,7 @@ COMMON_SETTINGS = (
     ("new_weight_scale", np.float64),
     ("cluster_first", np.bool_),  # Algorithm 1's order: adapt the basis, then the update
     ("room", np.int64),  # the basis's room: rows one transition may create
+    ("prior_value", np.float64),  # Q where no feature has learned: LinearAgent's prior_value
 )
 
 # Every task's compiled functions (okbc.envs._base): step(state, action) -> (state, reward,
@@ -136,7 +137,9 @@ def task_functions(step, observe) -> np.ndarray:
 # What one episode reports, filled by the templates on both paths: adding a metric is a field
 # here and its line in record_step. The last three are for the agent's own checks, not records:
 # which state dimensions left the basis's bounds (a bit each; dimensions 62 and up share the
-# last), and the lowest and highest scaled coordinate seen (the bounds scale to [0, 1]).
+# last), the lowest and highest scaled coordinate seen (the bounds scale to [0, 1]), and the
+# least sum of the rewards before a step (0 before the first), so that the episode's highest
+# return-to-go is its return less that sum.
 EPISODE_RECORD = np.dtype(
     [
         ("steps", np.int64),
@@ -146,9 +149,10 @@ EPISODE_RECORD = np.dtype(
         ("outside_dims", np.int64),
         ("lowest", np.float64),
         ("highest", np.float64),
+        ("lowest_prefix", np.float64),  # the least sum of the rewards before a step
     ]
 )
-CHECK_FIELDS = ("outside_dims", "lowest", "highest")
+CHECK_FIELDS = ("outside_dims", "lowest", "highest", "lowest_prefix")
 
 
 @njit(cache=True)
@@ -419,6 +423,7 @@ def record_step(record, reward, delta):
     """Add one transition to the episode's record (:data:`EPISODE_RECORD`)."""
     r = record[0]
     r.steps += 1
+    r.lowest_prefix = min(r.lowest_prefix, r["return"])
     r["return"] += reward
     r.mean_abs_td_error += (abs(delta) - r.mean_abs_td_error) / r.steps
 
@@ -508,15 +513,18 @@ def transition(
     basis adapts with the TD error of the previous transition when it goes first
     (``cluster_first``: ``last_delta``, 0 on the first), with this one's otherwise; after the
     update it discovers from this one's, at (s, a), and phi(s', .) is recomputed if it did.
+
+    The learner learns Q - prior_value (:func:`learned_reward`); the record keeps the reward.
     """
+    learned = learned_reward(reward, terminated, settings)
     if terminated:
         journal_weights(journal, w, active_s, n)
         delta = learner_update(
             learner, w, scale, phi_s, active_s, a, phi_next, active_next, -1, q, False, n,
-            reward, True, settings,
+            learned, True, settings,
         )  # fmt: skip
         n_new = discover(basis, n, s, a, phi_s, active_s, delta, w)
-        count = learner_remember(learner, s, a, reward, s_next, True, n_new != n, settings)
+        count = learner_remember(learner, s, a, learned, s_next, True, n_new != n, settings)
         if count > 0:
             relearn(basis, n_new, w, learner, count, q, settings)
         record_step(record, reward, delta)
@@ -534,13 +542,13 @@ def transition(
         journal_weights(journal, w, active_s, n)
         delta = learner_update(
             learner, w, scale, phi_s, active_s, a, phi_next, active_next, a_next, q,
-            not changed, n, reward, False, settings,
+            not changed, n, learned, False, settings,
         )  # fmt: skip
     else:  # q is Q(s', .) of these features and weights: the update comes first
         journal_weights(journal, w, active_s, n)
         delta = learner_update(
             learner, w, scale, phi_s, active_s, a, phi_next, active_next, a_next, q, True, n,
-            reward, False, settings,
+            learned, False, settings,
         )  # fmt: skip
         n, _, moved = visit(
             basis, n, s_next, a_next, phi_next, active_next, q, w, delta, settings, rng,
@@ -552,11 +560,24 @@ def transition(
     # A feature the visit creates is 0 at every earlier state it was not created for, as the
     # learner's statistics assume; one that moved, or a discovery (which may deactivate its
     # parents), changes features the statistics hold.
-    count = learner_remember(learner, s, a, reward, s_next, False, moved or n_new != n, settings)
+    count = learner_remember(learner, s, a, learned, s_next, False, moved or n_new != n, settings)
     if count > 0:
         relearn(basis, n_new, w, learner, count, q, settings)
     record_step(record, reward, delta)
     return a_next, n_new, delta
+
+
+@njit(cache=True)
+def learned_reward(reward, terminated, settings):
+    """The reward the learner learns Q - prior_value from: with Q = prior_value + phi^T w,
+    r + gamma Q(s') - Q(s) is (r - (1 - gamma) prior_value) + gamma phi'^T w - phi^T w, and at
+    a terminal state (no Q(s')) r - prior_value - phi^T w. So zero weights say Q = prior_value
+    wherever nothing was learned, for every basis and learner; prior_value = 0 learns from the
+    reward itself, bit for bit."""
+    p = settings[0]
+    if terminated:
+        return reward - p.prior_value
+    return reward - (1.0 - p.gamma) * p.prior_value
 
 
 def relearn(basis, n, w, learner, count, q, settings):
@@ -622,13 +643,16 @@ def run_episode(
     state,
     obs,
     max_steps,
+    rewards,
     journal,
     record,
     settings,
     rng,
 ):
     """A whole episode inside numba, from the task's ``state`` with first observation ``obs``;
-    ``task`` holds the addresses of its ``step`` and ``observe`` (:func:`task_functions`).
+    ``task`` holds the addresses of its ``step`` and ``observe`` (:func:`task_functions`), and
+    ``rewards`` its (reward_scale, reward_shift): each reward r is reward_scale r + reward_shift,
+    as the env's ``step`` makes it.
 
     Fills ``record``; returns (status, n, basis, w, scale, learner, phi_s, active_s, phi_next,
     active_next, state): the arrays are new objects when the basis grew. ``max_steps`` < 0: no
@@ -645,6 +669,7 @@ def run_episode(
     delta = 0.0
     while True:
         state, reward, terminated = task_step(state, a)
+        reward = reward * rewards[0] + rewards[1]
         s_next = scale_state(task_observe(state), lo, span)
         if is_full(n, w.shape[0], max_features, settings[0].room):
             basis, w, scale, learner, phi_s, active_s, phi_next, active_next = make_room(

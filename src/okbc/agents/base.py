@@ -91,6 +91,25 @@ def resolve_normalize_alpha(normalize_alpha: bool | None, basis: Basis) -> bool:
     return check_bool("normalize_alpha", normalize_alpha)
 
 
+RUNNING_PRIOR = "max_return"
+
+
+def resolve_prior_value(prior_value: float | str, gamma: float) -> float | str:
+    """A finite prior value, or ``"max_return"`` (with gamma = 1 only)."""
+    if prior_value == RUNNING_PRIOR:
+        if gamma != 1.0:
+            raise ValueError(
+                f"prior_value='max_return' takes gamma=1 (the undiscounted return-to-go is its "
+                f"bound), got gamma={gamma!r}; give a number instead"
+            )
+        return RUNNING_PRIOR
+    if isinstance(prior_value, str):
+        raise ValueError(f"prior_value must be a number or 'max_return', got {prior_value!r}")
+    return check_in_range(
+        "prior_value", prior_value, -np.inf, np.inf, low_open=True, high_open=True
+    )
+
+
 def check_basis(basis: object) -> Basis:
     if not isinstance(basis, Basis):
         names = ", ".join(cls.__name__ for cls in BASES.values())
@@ -114,6 +133,15 @@ class LinearAgent:
         Seeds the environment's first reset and the agent's own generator.
     path : {"auto", "compiled", "generic"}, default "auto"
         ``"auto"`` compiles whenever the environment allows it.
+    prior_value : float or "max_return", default 0.0 (a learner that takes it)
+        Q where nothing has been learned: Q(s, a) = prior_value + phi(s, a)^T w, so zero
+        weights mean the prior (the learner learns Q - prior_value, :func:`okbc.agents.
+        _kernels.learned_reward`; greedy actions are the same for any prior over the same
+        weights). A number is fixed; ``"max_return"`` is optimism relative to the returns seen:
+        the highest return-to-go of any state of any episode so far, 0 before one is above 0
+        (so with rewards below 0, as Q = 0 always was), raised after every episode, and with
+        rewards scaled by c > 0 it scales by c. Needs gamma = 1 (the undiscounted
+        return-to-go is the bound).
     """
 
     name: ClassVar[str]
@@ -131,10 +159,14 @@ class LinearAgent:
         gamma: float = 1.0,
         seed: int | None = None,
         path: str = "auto",
+        prior_value: float | str = 0.0,
     ) -> None:
         env = resolve_env(env)
         self.basis = check_basis(basis)
         self.gamma = check_in_range("gamma", gamma, 0.0, 1.0)
+        self.prior_value = resolve_prior_value(prior_value, self.gamma)
+        # The prior the next episode learns with (saved with the agent).
+        self.current_prior = 0.0 if prior_value == RUNNING_PRIOR else self.prior_value
         self.path = check_choice("path", path, PATHS)
         if seed is not None:
             check_int("seed", seed, 0)
@@ -244,6 +276,7 @@ class LinearAgent:
             new_weight_scale=b.new_weight_scale,
             cluster_first=b.update_order == "cluster_first",
             room=b.room,
+            prior_value=self.current_prior,
             **self.learner_settings(),
         )
 
@@ -346,6 +379,11 @@ class LinearAgent:
             for key in RECORD_KEYS:
                 records[key].append(row[key])
             self._warn_of_bounds(record[0])
+            if self.prior_value == RUNNING_PRIOR:
+                best_to_go = record[0]["return"] - record[0]["lowest_prefix"]
+                if best_to_go > self.current_prior:
+                    self.current_prior = float(best_to_go)
+                    settings = self.settings
             self.episodes_done += 1
             bar.set_postfix(steps=row["steps"], features=row["basis_size"], refresh=False)
             bar.update(1 if steps_left is None else row["steps"])
@@ -359,7 +397,7 @@ class LinearAgent:
     def _warn_of_bounds(self, record) -> None:
         """Warn, once, that states left the bounds the basis scales by (features there are
         extrapolated or clipped: a basis with the wrong bounds learns little)."""
-        if record["outside_dims"] == 0 or self._bounds_warned:
+        if record["outside_dims"] == 0 or self._bounds_warned or self.basis.bounds_are_units:
             return
         self._bounds_warned = True
         b, mask = self.basis, int(record["outside_dims"])
@@ -454,6 +492,7 @@ class LinearAgent:
             raw.state.copy(),
             obs,
             max_steps,
+            np.array([raw.reward_scale, raw.reward_shift]),
             self._journal,
             record,
             settings,
@@ -586,7 +625,7 @@ class LinearAgent:
         phi, active = b.feature_matrix(scale_state(obs, b.lo, b.span))
         q = np.zeros(b.n_actions)
         K.q_values(phi, active, self.w, q)
-        return q
+        return q + self.current_prior
 
     def predict(self, obs: ArrayLike, deterministic: bool = True) -> tuple[int, None]:
         """The action for ``obs``, as ``(action, None)`` (Stable-Baselines3's signature).
@@ -626,6 +665,7 @@ class LinearAgent:
             "high": (b.lo + b.span).tolist(),
             "episodes_done": self.episodes_done,
             "env_rng": self._env_rng_state(),
+            "current_prior": self.current_prior,
         }
         atomic_savez(path, meta=np.array(json.dumps(meta)), **self._file_arrays())
         return path
@@ -767,6 +807,7 @@ class LinearAgent:
             traced[0] = nonzero.size
             traced[1 : nonzero.size + 1] = nonzero
         agent.episodes_done = meta["episodes_done"]
+        agent.current_prior = _file.current_prior(meta, agent.prior_value, path)
         agent.env = env
         agent._env_seeded = env is not None and meta["episodes_done"] > 0
         if env is not None:

@@ -167,6 +167,9 @@ class SarsaLambda(LinearAgent):
     alpha_bound : bool, default False
         Adapt alpha by Dabney & Barto's bound (module docstring), starting from ``alpha``
         (``None``: 1.0, theirs); not with ``normalize_alpha``.
+    prior_value : float or "max_return", default 0.0
+        Q where nothing has been learned (:class:`~okbc.agents.base.LinearAgent`):
+        ``"max_return"`` is optimism relative to the highest return-to-go seen so far.
     """
 
     name = "sarsa_lambda"
@@ -195,6 +198,7 @@ class SarsaLambda(LinearAgent):
         traces: str | None = None,
         normalize_alpha: bool | None = None,
         alpha_bound: bool = False,
+        prior_value: float | str = 0.0,
         seed: int | None = None,
         path: str = "auto",
     ) -> None:
@@ -214,7 +218,7 @@ class SarsaLambda(LinearAgent):
             raise ValueError(
                 "alpha_bound adapts alpha itself: it takes normalize_alpha=False (or None)"
             )
-        super().__init__(env, basis, gamma=gamma, seed=seed, path=path)
+        super().__init__(env, basis, gamma=gamma, seed=seed, path=path, prior_value=prior_value)
 
     def learner_settings(self) -> dict:
         return {

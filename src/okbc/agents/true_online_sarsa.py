@@ -119,6 +119,9 @@ class TrueOnlineSarsaLambda(LinearAgent):
         Step alpha_t = alpha / phi(s, a)^T phi(s, a) instead of alpha (normalised LMS), in the
         trace's correction as in the weights; ``None`` takes the basis's
         ``default_normalize_alpha`` (True for StateClustering only).
+    prior_value : float or "max_return", default 0.0
+        Q where nothing has been learned (:class:`~okbc.agents.base.LinearAgent`):
+        ``"max_return"`` is optimism relative to the highest return-to-go seen so far.
     """
 
     name = "true_online_sarsa_lambda"
@@ -143,6 +146,7 @@ class TrueOnlineSarsaLambda(LinearAgent):
         lam: float = 0.9,
         epsilon: float = 0.0,
         normalize_alpha: bool | None = None,
+        prior_value: float | str = 0.0,
         seed: int | None = None,
         path: str = "auto",
     ) -> None:
@@ -150,7 +154,7 @@ class TrueOnlineSarsaLambda(LinearAgent):
         self.lam = check_in_range("lam", lam, 0.0, 1.0)
         self.epsilon = check_in_range("epsilon", epsilon, 0.0, 1.0)
         self.normalize_alpha = resolve_normalize_alpha(normalize_alpha, basis)
-        super().__init__(env, basis, gamma=gamma, seed=seed, path=path)
+        super().__init__(env, basis, gamma=gamma, seed=seed, path=path, prior_value=prior_value)
 
     def learner_settings(self) -> dict:
         return {

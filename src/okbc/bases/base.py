@@ -111,6 +111,10 @@ class Basis:
     #: binary features (Singh & Sutton 1996), where a feature active on consecutive steps would
     #: otherwise accumulate a trace up to 1 / (1 - gamma lambda) and its step overshoot
     default_traces: ClassVar[str] = "accumulating"
+    #: whether the state bounds are only a unit of length: a state beyond them gets features
+    #: like any other (a clustering creates centres where states go), so leaving them is no
+    #: reason to warn; otherwise features there are extrapolated or clipped
+    bounds_are_units: ClassVar[bool] = False
     #: its key in ``okbc.bases.BASES``, and its name in figures and reports
     name: ClassVar[str]
     title: ClassVar[str]

@@ -242,6 +242,7 @@ class StateClustering(UnitBasis):
 
     default_alpha = 0.25  # the benchmark's choice on Mountain Car, with the step below
     default_normalize_alpha = True
+    bounds_are_units = True  # centres form wherever states go; the bounds scale distances
     name = "state_clustering"
     title = "state clustering"
 

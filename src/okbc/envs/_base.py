@@ -20,17 +20,31 @@ draws them, so that a seed gives the same episode on every path.
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import numbers
 from typing import Any, ClassVar, NamedTuple
 
 import gymnasium as gym
+import llvmlite.binding
 import numpy as np
 from gymnasium.envs.classic_control.utils import maybe_parse_reset_bounds
+from numba import float64, types
 
 from okbc._jit import njit
-from okbc.validation import check_bool, check_int
+from okbc.validation import check_bool, check_in_range, check_int
 
-VARIANTS = ("gymnasium", "rlglue")
+# Gymnasium's task exactly, the RL-Library task the paper ran, or a task of okbc's own.
+VARIANTS = ("gymnasium", "rlglue", "okbc")
+
+# Gymnasium squares numpy float64 scalars with ``x**2``, which calls the C library's pow(); that
+# is not always x * x (it differs in the last bit for some x). numba and LLVM turn any pow(x, 2)
+# they recognise into x * x, so reach libm's pow under a name LLVM does not know.
+_libm = ctypes.CDLL(ctypes.util.find_library("m"))
+llvmlite.binding.add_symbol("okbc_libm_pow", ctypes.cast(_libm.pow, ctypes.c_void_p).value)
+libm_pow = types.ExternalFunction("okbc_libm_pow", float64(float64, float64))
+# The largest reward scale or shift: rewards stay far from overflowing a 10^5-step return.
+MAX_REWARD_FACTOR = 1e12
 
 
 @njit(cache=True)
@@ -53,9 +67,9 @@ class CompiledTask(NamedTuple):
     max_steps: int | None
 
 
-def check_variant(variant: object) -> str:
-    if variant not in VARIANTS:
-        raise ValueError(f"variant must be one of {VARIANTS}, got {variant!r}")
+def check_variant(variant: object, allowed: tuple[str, ...] = VARIANTS) -> str:
+    if variant not in allowed:
+        raise ValueError(f"variant must be one of {allowed}, got {variant!r}")
     return variant  # type: ignore[return-value]
 
 
@@ -87,6 +101,11 @@ def reset_bounds(options: dict | None, low: float, high: float) -> tuple[float, 
     return maybe_parse_reset_bounds(options, low, high)
 
 
+def refuse_reset_options(options: dict | None, task: str) -> None:
+    if options:
+        raise ValueError(f"{task}.reset takes no options, got {sorted(options)!r}")
+
+
 def no_reset_options(options: dict | None) -> None:
     if options:
         raise ValueError(
@@ -109,6 +128,10 @@ class OkbcEnv(gym.Env):
         ``variant="rlglue"`` only: RL-Library's random start instead of its fixed one.
     max_steps : int > 0 or None, default None
         Truncate an episode after this many steps (``None``: never).
+    reward_scale, reward_shift : float, default 1.0 and 0.0
+        Every reward r becomes ``reward_scale * r + reward_shift`` (the same task in other
+        units, or another task: a shift changes which episode lengths pay); the compiled path
+        applies them as ``step`` does.
     render_mode : None
         okbc's tasks do not render.
     """
@@ -117,16 +140,32 @@ class OkbcEnv(gym.Env):
     #: (low, high) per observation dimension that okbc's experiments scale states by when the
     #: observation space is unbounded (``None``: the space's own bounds)
     state_bounds: ClassVar[list[list[float]] | None] = None
+    #: its name in figures and reports
+    title: ClassVar[str]
     #: whether longer episodes are better (balancing) rather than worse (reaching a goal)
     longer_is_better: ClassVar[bool] = False
+    #: the variants the task has (an own task of okbc's has the one, "okbc")
+    variants: ClassVar[tuple[str, ...]] = ("gymnasium", "rlglue")
 
     compiled_task: CompiledTask
     _obs_dtype: type
 
     def __init__(
-        self, variant: str, random_start: bool, max_steps: int | None, render_mode: str | None
+        self,
+        variant: str,
+        random_start: bool,
+        max_steps: int | None,
+        render_mode: str | None,
+        reward_scale: float = 1.0,
+        reward_shift: float = 0.0,
     ) -> None:
-        self.variant = check_variant(variant)
+        self.variant = check_variant(variant, self.variants)
+        self.reward_scale = check_in_range(
+            "reward_scale", reward_scale, -MAX_REWARD_FACTOR, MAX_REWARD_FACTOR
+        )
+        self.reward_shift = check_in_range(
+            "reward_shift", reward_shift, -MAX_REWARD_FACTOR, MAX_REWARD_FACTOR
+        )
         rlglue_only(self.variant, random_start=random_start)
         self.random_start = check_bool("random_start", random_start)
         self.max_steps = check_max_steps(max_steps)
@@ -167,7 +206,8 @@ class OkbcEnv(gym.Env):
         )
         self._done = bool(terminated or truncated)
         obs = self.compiled_task.observe(self.state).astype(self._obs_dtype)
-        return obs, float(reward), bool(terminated), bool(truncated), {}
+        reward = float(reward) * self.reward_scale + self.reward_shift
+        return obs, reward, bool(terminated), bool(truncated), {}
 
     def _check_action(self, action) -> int:
         n = int(self.action_space.n)

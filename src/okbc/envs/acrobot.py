@@ -25,20 +25,17 @@ truncates. Registered as ``okbc/Acrobot-RLGlue-v0``.
 
 from __future__ import annotations
 
-import ctypes
-import ctypes.util
 import math
 from math import cos, pi, sin
 
-import llvmlite.binding
 import numpy as np
 from gymnasium import spaces
-from numba import float64, types
 
 from okbc._jit import njit
 from okbc.envs._base import (
     CompiledTask,
     OkbcEnv,
+    libm_pow,
     no_reset_options,
     observe_state,
     reset_bounds,
@@ -59,13 +56,6 @@ RLGLUE_DT = 0.05
 RLGLUE_SUBSTEPS = 4
 RLGLUE_RANDOM_START = 0.5  # RL-Library's random start: U(-0.5, 0.5)^4
 
-# Gymnasium squares numpy float64 scalars with ``x**2``, which calls the C library's pow(); that
-# is not always x * x (it differs in the last bit for some x). numba and LLVM turn any pow(x, 2)
-# they recognise into x * x, so reach libm's pow under a name LLVM does not know.
-_libm = ctypes.CDLL(ctypes.util.find_library("m"))
-llvmlite.binding.add_symbol("okbc_libm_pow", ctypes.cast(_libm.pow, ctypes.c_void_p).value)
-_libm_pow = types.ExternalFunction("okbc_libm_pow", float64(float64, float64))
-
 
 @njit(cache=True)
 def _terminal(state):
@@ -84,14 +74,14 @@ def _book_derivatives(theta1, theta2, dtheta1, dtheta2, torque):
     d2 = m2 * (lc2**2 + l1 * lc2 * cos_theta2) + I2
     phi2 = m2 * lc2 * g * cos(theta1 + theta2 - pi / 2.0)
     phi1 = (
-        -m2 * l1 * lc2 * _libm_pow(dtheta2, 2.0) * sin_theta2
+        -m2 * l1 * lc2 * libm_pow(dtheta2, 2.0) * sin_theta2
         - 2 * m2 * l1 * lc2 * dtheta2 * dtheta1 * sin_theta2
         + (m1 * lc1 + m2 * l1) * g * cos(theta1 - pi / 2)
         + phi2
     )
     ddtheta2 = (
-        torque + d2 / d1 * phi1 - m2 * l1 * lc2 * _libm_pow(dtheta1, 2.0) * sin_theta2 - phi2
-    ) / (m2 * lc2**2 + I2 - _libm_pow(d2, 2.0) / d1)
+        torque + d2 / d1 * phi1 - m2 * l1 * lc2 * libm_pow(dtheta1, 2.0) * sin_theta2 - phi2
+    ) / (m2 * lc2**2 + I2 - libm_pow(d2, 2.0) / d1)
     ddtheta1 = -(d2 * ddtheta2 + phi1) / d1
     return dtheta1, dtheta2, ddtheta1, ddtheta2
 
@@ -204,14 +194,18 @@ def observe_gymnasium(state):
 class Acrobot(OkbcEnv):
     """Acrobot as a ``gymnasium.Env``; the module docstring describes the two variants."""
 
+    title = "Acrobot"
+
     def __init__(
         self,
         variant: str = "gymnasium",
         random_start: bool = False,
         max_steps: int | None = None,
         render_mode: str | None = None,
+        reward_scale: float = 1.0,
+        reward_shift: float = 0.0,
     ) -> None:
-        super().__init__(variant, random_start, max_steps, render_mode)
+        super().__init__(variant, random_start, max_steps, render_mode, reward_scale, reward_shift)
         self.action_space = spaces.Discrete(3)
         if self.variant == "gymnasium":
             self._obs_dtype = np.float32

@@ -118,6 +118,8 @@ class CartPole(OkbcEnv):
         ``"paper"``), or RL-Library's 0 per step and -1 on failure.
     """
 
+    title = "Cart-Pole"
+
     longer_is_better = True  # the pole is balanced for as long as the episode lasts
     # Velocities are unbounded: RL-Library's task-spec ranges for (x, x_dot, theta, theta_dot).
     state_bounds: ClassVar[list[list[float]]] = [
@@ -134,8 +136,10 @@ class CartPole(OkbcEnv):
         reward: str | None = None,
         max_steps: int | None = None,
         render_mode: str | None = None,
+        reward_scale: float = 1.0,
+        reward_shift: float = 0.0,
     ) -> None:
-        super().__init__(variant, random_start, max_steps, render_mode)
+        super().__init__(variant, random_start, max_steps, render_mode, reward_scale, reward_shift)
         rlglue_only(self.variant, reward=reward)
         if self.variant == "rlglue":
             reward = "paper" if reward is None else reward

@@ -80,14 +80,18 @@ def step_rlglue(state, action):
 class MountainCar(OkbcEnv):
     """Mountain Car as a ``gymnasium.Env``; the module docstring describes the two variants."""
 
+    title = "Mountain Car"
+
     def __init__(
         self,
         variant: str = "gymnasium",
         random_start: bool = False,
         max_steps: int | None = None,
         render_mode: str | None = None,
+        reward_scale: float = 1.0,
+        reward_shift: float = 0.0,
     ) -> None:
-        super().__init__(variant, random_start, max_steps, render_mode)
+        super().__init__(variant, random_start, max_steps, render_mode, reward_scale, reward_shift)
         self.action_space = spaces.Discrete(3)
         gymnasium_variant = self.variant == "gymnasium"
         self._obs_dtype = np.float32 if gymnasium_variant else np.float64

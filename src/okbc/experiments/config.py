@@ -4,7 +4,9 @@ Settings are one flat mapping of names to values; each name belongs to exactly o
 the basis or the learner (``okbc info`` lists them), so ``--set alpha=0.1`` and
 ``--set k_min=0.4`` need no prefix. Everything is validated by building the task, the basis and
 the agent once. Tasks, bases and learners come from their registries (``okbc.envs.TASKS``,
-``okbc.bases.BASES``, ``okbc.agents.LEARNERS``).
+``okbc.bases.BASES``, ``okbc.agents.LEARNERS``); a task may also be any registered Gymnasium id
+(run on the generic path, its only setting ``time_limit``), and the basis ``"auto"``:
+:func:`okbc.make_agent`'s agent, which takes no basis or learner setting.
 """
 
 from __future__ import annotations
@@ -21,8 +23,9 @@ from okbc._io import NestingError, check_depth, parse_json
 from okbc._source import learning_code
 from okbc.agents import LEARNERS, LinearAgent
 from okbc.agents.base import NOT_SETTINGS
+from okbc.agents.recommended import make_agent
 from okbc.bases import BASES
-from okbc.envs import ENV_IDS, TASKS, VARIANTS
+from okbc.envs import ENV_IDS, TASKS, OkbcEnv
 from okbc.validation import check_choice, check_int, check_keys
 
 # Constructor arguments of tasks and bases that are not experiment settings.
@@ -39,12 +42,60 @@ TIME_LIMIT_HELP = "TimeLimit of the registered id in steps; None keeps the id's 
 # several experiments (other seeds, other folders).
 MAX_RUNS = 10_000
 MAX_EPISODES = 100_000
+# The basis that means okbc.make_agent's agent: optimistic state clustering and SARSA(lambda)
+# with settings it derives from the task alone.
+AUTO = "auto"
+# The variant of an experiment on a Gymnasium id that is not okbc's (it has none).
+NO_VARIANT = ""
+
+
+def task_class(task: str) -> type[OkbcEnv] | None:
+    """okbc's class of ``task``, or None for a Gymnasium id of another package."""
+    return TASKS.get(task)
+
+
+def check_task(task: object) -> str:
+    """One of okbc's task names, or a registered Gymnasium id (not one of okbc's: those are
+    its tasks and variants)."""
+    if task in TASKS:
+        return task  # type: ignore[return-value]
+    own = {env_id: key for key, env_id in ENV_IDS.items()}
+    if task in own:
+        name, variant = own[task]
+        raise ValueError(
+            f"{task!r} is okbc's task {name!r}: give task={name!r}, variant={variant!r}"
+        )
+    if isinstance(task, str) and task:
+        try:
+            gym.spec(task)
+            return task
+        except gym.error.Error:
+            pass
+    raise ValueError(
+        f"task must be one of okbc's ({', '.join(TASKS)}) or a registered Gymnasium id, "
+        f"got {task!r}"
+    )
+
+
+def default_variant(task: str) -> str:
+    """The variant an experiment runs unless told: the paper's RL-Glue task where there is one,
+    the task's own where okbc's task has one variant, none for another package's id."""
+    cls = task_class(task)
+    if cls is None:
+        return NO_VARIANT
+    return "rlglue" if "rlglue" in cls.variants else cls.variants[0]
+
+
+def env_id(task: str, variant: str) -> str:
+    return task if task_class(task) is None else ENV_IDS[task, variant]
 
 
 def parameters(callable_) -> dict[str, Any]:
     """Constructor parameters (name -> default) of a task, basis or learner that an experiment
     may set."""
     skip = NOT_SETTINGS | _NOT_TASK_OR_BASIS_SETTINGS
+    if callable_ is None:  # another package's task: its time limit only
+        return {TIME_LIMIT: None}
     signature = inspect.signature(callable_)
     found = {
         name: p.default
@@ -55,7 +106,11 @@ def parameters(callable_) -> dict[str, Any]:
 
 
 def _classes(task: str, basis: str, learner: str) -> dict[str, Any]:
-    return {"task": TASKS[task], "basis": BASES[basis], "learner": LEARNERS[learner]}
+    """The classes whose settings an experiment takes (make_agent's agent: the task's alone)."""
+    classes = {"task": task_class(task)}
+    if basis != AUTO:
+        classes.update(basis=BASES[basis], learner=LEARNERS[learner])
+    return classes
 
 
 def setting_owners(task: str, basis: str, learner: str = DEFAULT_LEARNER) -> dict[str, str]:
@@ -85,13 +140,15 @@ class Experiment:
     Attributes
     ----------
     task : str
-        A key of ``okbc.envs.TASKS`` (``mountain_car``, ``cartpole``, ``acrobot``).
+        A key of ``okbc.envs.TASKS`` (``mountain_car``, ``cartpole``, ``acrobot``, ...), or a
+        registered Gymnasium id of another package (``CartPole-v1``: the generic path).
     basis : str
-        A key of ``okbc.bases.BASES``.
+        A key of ``okbc.bases.BASES``, or ``"auto"``: :func:`okbc.make_agent`'s agent.
     learner : str, default "sarsa_lambda"
-        A key of ``okbc.agents.LEARNERS``.
-    variant : {"rlglue", "gymnasium"}, default "rlglue"
-        The task's registered variant (``okbc info`` lists the ids).
+        A key of ``okbc.agents.LEARNERS`` (with ``basis="auto"``, the default only).
+    variant : {"rlglue", "gymnasium", "okbc"} or None, default None
+        The task's registered variant (``okbc info`` lists the ids); ``None``: ``"rlglue"``
+        where the task has it, else its one variant ("" for another package's id).
     settings : dict, default {}
         The task's, the basis's and the learner's settings by name (``--set``), plain JSON
         data; each goes to the class that takes it.
@@ -107,7 +164,7 @@ class Experiment:
     task: str
     basis: str
     learner: str = DEFAULT_LEARNER
-    variant: str = "rlglue"
+    variant: str | None = None
     settings: dict[str, Any] = dataclasses.field(default_factory=dict)
     episodes: int = 100
     runs: int = 10
@@ -115,10 +172,18 @@ class Experiment:
     label: str = ""
 
     def __post_init__(self) -> None:
-        check_choice("task", self.task, tuple(TASKS))
-        check_choice("basis", self.basis, tuple(BASES))
+        check_task(self.task)
+        check_choice("basis", self.basis, (*BASES, AUTO))
         check_choice("learner", self.learner, tuple(LEARNERS))
-        check_choice("variant", self.variant, VARIANTS)
+        if self.basis == AUTO and self.learner != DEFAULT_LEARNER:
+            raise ValueError(
+                f"basis='auto' is okbc.make_agent's agent, which has its own learner: leave "
+                f"learner at {DEFAULT_LEARNER!r}, got {self.learner!r}"
+            )
+        if self.variant is None:
+            object.__setattr__(self, "variant", default_variant(self.task))
+        cls = task_class(self.task)
+        check_choice("variant", self.variant, cls.variants if cls else (NO_VARIANT,))
         check_size("episodes", self.episodes, MAX_EPISODES, "split learning over several runs")
         check_size("runs", self.runs, MAX_RUNS, "split the runs over experiments with other seeds")
         check_int("seed", self.seed, 0)
@@ -143,7 +208,9 @@ class Experiment:
     @property
     def name(self) -> str:
         learner = "" if self.learner == DEFAULT_LEARNER else f"-{self.learner}"
-        return self.label or f"{self.task}-{self.variant}-{self.basis}{learner}"
+        task = self.task.replace("/", "_").replace(":", "_")  # an id may name a namespace
+        variant = f"-{self.variant}" if self.variant else ""
+        return self.label or f"{task}{variant}-{self.basis}{learner}"
 
     def split_settings(self) -> dict[str, dict[str, Any]]:
         """The settings by owner: ``{"task": ..., "basis": ..., "learner": ...}``."""
@@ -151,7 +218,8 @@ class Experiment:
         parts: dict[str, dict] = {owner: {} for owner in OWNERS}
         for name, value in self.settings.items():
             parts[owners[name]][name] = value
-        bounds = TASKS[self.task].state_bounds
+        cls = task_class(self.task)
+        bounds = None if cls is None or self.basis == AUTO else cls.state_bounds
         if "state_bounds" not in parts["basis"] and bounds is not None:
             parts["basis"]["state_bounds"] = bounds
         return parts
@@ -169,13 +237,17 @@ class Experiment:
         time_limit = task.pop(TIME_LIMIT, None)
         if time_limit is not None:
             task["max_episode_steps"] = check_int(TIME_LIMIT, time_limit, 1)
-        env = gym.make(ENV_IDS[self.task, self.variant], **task)
+        env = gym.make(env_id(self.task, self.variant), **task)
+        if self.basis == AUTO:
+            return make_agent(env, seed=self.run_seed(run))
         basis = BASES[self.basis](**parts["basis"])
         return LEARNERS[self.learner](env, basis, seed=self.run_seed(run), **parts["learner"])
 
     def learning_code(self) -> str:
         """The digest of the code its runs' numbers depend on: okbc's learning code, of the
         bases and learners only its own (:func:`okbc._source.learning_code`)."""
+        if self.basis == AUTO:
+            return learning_code((make_agent,))
         return learning_code((BASES[self.basis], LEARNERS[self.learner]))
 
     def resolved_settings(self) -> dict[str, dict[str, Any]]:
@@ -191,7 +263,7 @@ class Experiment:
         if not isinstance(data, dict):
             raise TypeError(f"an experiment must be a table of fields, got {data!r}")
         check_keys("experiment field", data, {f.name for f in dataclasses.fields(cls)})
-        for name, registry in (("task", TASKS), ("basis", BASES)):
+        for name, registry in (("task", TASKS), ("basis", (*BASES, AUTO))):
             if name not in data:
                 raise ValueError(f"an experiment needs a {name}: one of {', '.join(registry)}")
         return cls(**data)
@@ -200,9 +272,9 @@ class Experiment:
 def _resolve(exp: Experiment, agent: LinearAgent) -> str:
     """``exp``'s resolved settings as JSON text, read off its built ``agent``."""
     raw = agent.env.unwrapped
-    names = set(parameters(TASKS[exp.task])) - {TIME_LIMIT}
+    names = set(parameters(task_class(exp.task))) - {TIME_LIMIT}
     task = {name: getattr(raw, name) for name in sorted(names)}
-    task.update(env_id=ENV_IDS[exp.task, exp.variant], time_limit=agent.env.spec.max_episode_steps)
+    task.update(env_id=env_id(exp.task, exp.variant), time_limit=agent.env.spec.max_episode_steps)
     learner = {name: getattr(agent, name) for name in agent.parameter_names()}
     return json.dumps({"task": task, "basis": agent.basis.get_params(), "learner": learner})
 

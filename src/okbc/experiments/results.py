@@ -9,8 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from okbc._io import read_json
-from okbc.envs import TASKS
-from okbc.experiments.config import Experiment
+from okbc.experiments.config import Experiment, task_class
 from okbc.experiments.runner import collect
 from okbc.experiments.statistics import impute_failures
 
@@ -18,7 +17,8 @@ from okbc.experiments.statistics import impute_failures
 def failure_steps(exp: Experiment) -> float:
     """What each missing episode of a diverged run counts as, in steps: the worst the task
     allows, its step cap, or 0 where longer episodes are better (Cart-Pole)."""
-    if TASKS[exp.task].longer_is_better:
+    cls = task_class(exp.task)
+    if cls is not None and cls.longer_is_better:
         return 0.0
     task = exp.resolved_settings()["task"]
     caps = [c for c in (task.get("max_steps"), task.get("time_limit")) if c is not None]

@@ -1,0 +1,133 @@
+"""okbc's recommended agent: :func:`make_agent`, one agent for any task, with no setting.
+
+    agent = okbc.make_agent(gymnasium.make("CartPole-v1"), seed=0)
+    agent.learn(episodes=100)
+
+It is optimistic state clustering (:class:`~okbc.bases.OptimisticClustering`) with SARSA(lambda),
+gamma = 1, and nothing chosen per task. Each ingredient is a principle meant to hold on any task
+with a Box observation and Discrete actions (the evidence: ``docs/results/ANY_TASK.md``):
+
+* **Optimism relative to the returns seen**, not to Q = 0 (``prior_value="max_return"``): Q is
+  the highest return-to-go seen so far wherever nothing has been learned, so an untried action
+  looks as good as the best seen, whatever the rewards' sign. Q = 0 is optimistic only where
+  rewards are below 0: on Gymnasium's CartPole-v1 (+1 a step) it made the first action tried
+  look worse than the untried one forever (9 steps per episode).
+* **Nothing in the rewards' units but the prior, which is a return**: linear TD from zero
+  weights scales with the rewards at any step size, and the prior scales with the returns, so
+  rewards times c > 0 give the same actions and Q times c (tested: a prior fixed in reward
+  units breaks it). The step moves Q(s, a) by a fixed fraction of the TD error however many
+  centres overlap (alpha / phi^T phi with the basis's alpha of 0.25: Dabney & Barto's bound is
+  the alternative compared in ``docs/results/ANY_TASK.md``).
+* **No epsilon**: greedy, with ties at random; optimism explores.
+* **A unit of length per dimension from the task, not the user**: the observation space's
+  bounds where they are finite and not absurdly wide, else the range of the states a uniform
+  random policy reaches in ``PROBE_STEPS`` steps of a copy of the env (the user's env is not
+  stepped when it has a registered id), widened by half. The clustering needs no more than a
+  unit: a state beyond it becomes a centre like any other (the basis grows where the states
+  go), so a range that widens as the agent learns costs centres, not correctness.
+* **Resolution per dimension from a budget**: kernel width ``WIDTH`` (of a dimension's unit)
+  up to ``BUDGET_DIMS`` dimensions; beyond, the width that keeps (1 / width)^d at
+  (1 / WIDTH)^BUDGET_DIMS, so the centres needed to cover the unit cube stop growing
+  exponentially with the dimension.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+
+from okbc.agents.base import RUNNING_PRIOR, check_spaces, resolve_env
+from okbc.agents.sarsa_lambda import SarsaLambda
+from okbc.bases.optimistic_clustering import OptimisticClustering
+
+PROBE_STEPS = 2000  # random-policy steps that measure the states' range where the space does not
+WIDENING = 0.5  # of the range, on each side: a learned policy goes further than a random one
+# A declared span this many times the probe's range is no unit of length (float32's largest
+# number as a bound, a 10^6 m wall around a 1 m task).
+ABSURD_SPAN = 1000.0
+WIDTH = 0.05  # optimistic clustering's width, developed on 2-d and 4-d tasks
+BUDGET_DIMS = 4
+
+
+def make_agent(env: gym.Env | str, seed: int | None = None) -> SarsaLambda:
+    """okbc's recommended agent for ``env`` (a ``gymnasium.Env`` or a registered id, with a
+    1-D Box observation and Discrete actions), ready to ``learn``; the module docstring says
+    what it is and why.
+
+    Parameters
+    ----------
+    env : gymnasium.Env or str
+        The task. Where its observation space leaves a dimension unbounded (or absurdly wide),
+        ``PROBE_STEPS`` random-policy steps of a copy made from its registered id (or, where
+        no copy can be made, of ``env`` itself: the agent reseeds it) measure that dimension's
+        range.
+    seed : int or None
+        Seeds the agent, its env and the probe.
+    """
+    env = resolve_env(env)
+    if env is None:
+        raise TypeError("make_agent needs an environment, got None")
+    space, _ = check_spaces(env)
+    bounds = state_bounds(env, seed)
+    basis = OptimisticClustering(width=width_for(space.shape[0]), state_bounds=bounds)
+    return SarsaLambda(env, basis, prior_value=RUNNING_PRIOR, seed=seed)
+
+
+def width_for(n_dims: int) -> float:
+    """The kernel width of every dimension (module docstring)."""
+    if n_dims <= BUDGET_DIMS:
+        return WIDTH
+    return float(WIDTH ** (BUDGET_DIMS / n_dims))
+
+
+def state_bounds(env: gym.Env, seed: int | None) -> list[list[float]] | None:
+    """The (low, high) pairs that scale states: the space's own (``None``) unless a dimension
+    is unbounded or wider than ``ABSURD_SPAN`` times the range a random policy reaches."""
+    space = env.observation_space
+    low, high = space.low.astype(np.float64), space.high.astype(np.float64)
+    finite = np.isfinite(low) & np.isfinite(high)
+    seen = probe_states(env, seed)
+    seen_low, seen_high = seen.min(axis=0), seen.max(axis=0)
+    seen_span = seen_high - seen_low
+    with np.errstate(over="ignore", invalid="ignore"):
+        declared = np.where(finite, high - low, np.inf)
+    keep = finite & np.isfinite(declared) & (declared <= ABSURD_SPAN * seen_span)
+    if keep.all():
+        return None
+    # A dimension the probe never saw move gets a unit of its magnitude (1 at 0).
+    span = np.where(seen_span > 0, seen_span, np.maximum(np.abs(seen_low), 1.0))
+    margin = WIDENING * span
+    lo = np.where(keep, low, seen_low - margin)
+    hi = np.where(keep, high, seen_high + margin)
+    return [[float(a), float(b)] for a, b in zip(lo, hi, strict=True)]
+
+
+def probe_states(env: gym.Env, seed: int | None, steps: int = PROBE_STEPS) -> np.ndarray:
+    """The observations of ``steps`` uniform random actions (resetting at every episode's
+    end), from a copy of ``env`` made from its spec (its registered id and wrappers), else
+    (no id, or a wrapper that cannot be made again) from ``env`` itself."""
+    probe_seed, action_seed = (
+        int(s.generate_state(1)[0]) for s in np.random.SeedSequence(seed).spawn(4)[3].spawn(2)
+    )
+    probe = env
+    if env.spec is not None:
+        try:  # with the env's wrappers, which may change what it observes
+            probe = gym.make(env.spec)
+        except (ValueError, TypeError, gym.error.Error):  # a wrapper that cannot be remade
+            probe = env
+    try:
+        obs, _ = probe.reset(seed=probe_seed)
+        probe.action_space.seed(action_seed)
+        seen = [np.asarray(obs, dtype=np.float64)]
+        for _ in range(steps):
+            obs, _, terminated, truncated, _ = probe.step(probe.action_space.sample())
+            seen.append(np.asarray(obs, dtype=np.float64))
+            if terminated or truncated:
+                seen.append(np.asarray(probe.reset()[0], dtype=np.float64))
+    finally:
+        if probe is not env:
+            probe.close()
+    states = np.array(seen)
+    if not np.isfinite(states).all():
+        raise ValueError("the environment returned non-finite observations to random actions")
+    return states

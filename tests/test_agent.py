@@ -37,6 +37,7 @@ def settings(**overrides):
         new_weight_scale=0.0,
         cluster_first=True,
         room=1,
+        prior_value=0.0,
     )
     fields = K.COMMON_SETTINGS + SarsaLambda.settings_fields
     return K.make_settings(fields, **{**base, **overrides})

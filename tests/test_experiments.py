@@ -171,7 +171,7 @@ def test_killed_run_resumes_to_the_uninterrupted_result(tmp_path):
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["--task", "pendulum"], "invalid choice: 'pendulum'"),
+        (["--task", "lunar_lander"], "invalid choice: 'lunar_lander'"),
         (["--task", "acrobot", "--basis", "tiles"], "invalid choice: 'tiles'"),
         (["--task", "acrobot", "--set", "alhpa=0.1"], "unknown setting 'alhpa'"),
         (["--task", "acrobot", "--set", "alpha=fast"], "alpha must be a number, got 'fast'"),

@@ -33,6 +33,7 @@ def settings(
         new_weight_scale=0.0,
         cluster_first=True,
         room=1,
+        prior_value=0.0,
     )
 
 

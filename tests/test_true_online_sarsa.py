@@ -29,6 +29,7 @@ def settings(alpha, gamma, lam, normalize_alpha=False):
         new_weight_scale=0.0,
         cluster_first=True,
         room=1,
+        prior_value=0.0,
     )
 
 

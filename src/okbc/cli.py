@@ -266,11 +266,18 @@ def cmd_run(args: argparse.Namespace) -> int:
     )
     window = min(FINAL_EPISODES, exp.episodes)
     returns = result.records["return"]
+    whole = ~np.isnan(returns).any(axis=1)  # a diverged run's return has no failure value
+    returned = (
+        f"; mean return per episode {returns[whole].mean():,.1f}, last {window} "
+        f"{returns[whole, -window:].mean():,.1f}"
+        + (f" (the {whole.sum()} runs that did not diverge)" if not whole.all() else "")
+        if whole.any()
+        else ""
+    )
     print(
         f"{exp.name}: mean steps per episode {steps.mean():,.1f}, last {window} episodes "
-        f"{steps[:, -window:].mean():,.1f} over {steps.shape[0]} runs{diverged}; mean return "
-        f"per episode {np.nanmean(returns):,.1f}, last {window} "
-        f"{np.nanmean(returns[:, -window:]):,.1f}; results in {out}"
+        f"{steps[:, -window:].mean():,.1f} over {steps.shape[0]} runs{diverged}{returned}; "
+        f"results in {out}"
     )
     return 0
 

@@ -30,6 +30,7 @@ from okbc.experiments.config import (
 )
 from okbc.validation import check_int
 
+SUITES = ("benchmark", "any-task")  # okbc benchmark --suite
 # The experiment's fields that a config file or a flag may set (settings go in [settings]).
 EXPERIMENT_KEYS = tuple(f.name for f in dataclasses.fields(Experiment) if f.name != "settings")
 
@@ -160,6 +161,13 @@ def build_parser() -> argparse.ArgumentParser:
         "report seeds, and write BENCHMARK.md, BENCHMARK.json and figures. The default is a "
         "short check (about 5 minutes); --full is the study. Run again to resume.",
         "BENCHMARK.md",
+    )
+    bench.add_argument(
+        "--suite",
+        choices=SUITES,
+        default=SUITES[0],
+        help="the benchmark's (default), or any-task: okbc.make_agent against every method "
+        "tuned per task, on 13 tasks (ANY_TASK.md)",
     )
     bench.add_argument(
         "--scheduler",
@@ -343,10 +351,18 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def cmd_benchmark(args: argparse.Namespace) -> int:
-    from okbc.experiments.benchmark import benchmark
+    from okbc.experiments.benchmark import any_task, benchmark
 
-    out = args.out or Path("results") / ("benchmark-full" if args.full else "benchmark")
-    benchmark(out, args.report, args.full, args.workers, args.scheduler, _stream(args))
+    name = "benchmark" if args.suite == SUITES[0] else args.suite
+    out = args.out or Path("results") / (f"{name}-full" if args.full else name)
+    if args.suite == SUITES[0]:
+        benchmark(out, args.report, args.full, args.workers, args.scheduler, _stream(args))
+    else:
+        suite = any_task.suite(args.full)
+        benchmark(
+            out, args.report, args.full, args.workers, args.scheduler, _stream(args), suite,
+            any_task.write_report,
+        )  # fmt: skip
     return 0
 
 

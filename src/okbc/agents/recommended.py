@@ -49,6 +49,17 @@ WIDTH = 0.05  # optimistic clustering's width, developed on 2-d and 4-d tasks
 BUDGET_DIMS = 4
 
 
+# What the any-task report's ablation removes, one ingredient each (not settings of the agent:
+# make_agent has none).
+ABLATIONS = {
+    "optimism": "Q = 0 where nothing was learned (prior_value 0), not the highest return-to-go",
+    "normalised_step": "Dabney & Barto's bound on α (from 1) instead of α÷φᵀφ",
+    "greedy": "epsilon-greedy with epsilon = 0.1 instead of greedy",
+    "units": "the task's own table of state bounds (okbc.envs' state_bounds), not the probe's",
+    "budget": "width 0.05 in every dimension, however many",
+}
+
+
 def make_agent(env: gym.Env | str, seed: int | None = None) -> SarsaLambda:
     """okbc's recommended agent for ``env`` (a ``gymnasium.Env`` or a registered id, with a
     1-D Box observation and Discrete actions), ready to ``learn``; the module docstring says
@@ -64,13 +75,28 @@ def make_agent(env: gym.Env | str, seed: int | None = None) -> SarsaLambda:
     seed : int or None
         Seeds the agent, its env and the probe.
     """
+    return ablated(env, seed)
+
+
+def ablated(env: gym.Env | str, seed: int | None = None, without: str | None = None) -> SarsaLambda:
+    """make_agent's agent, or with ``without`` (a key of :data:`ABLATIONS`) that ingredient
+    removed: the ablation the any-task report measures."""
     env = resolve_env(env)
     if env is None:
         raise TypeError("make_agent needs an environment, got None")
+    if without is not None and without not in ABLATIONS:
+        raise ValueError(f"ablation must be one of {sorted(ABLATIONS)}, got {without!r}")
     space, _ = check_spaces(env)
     bounds = state_bounds(env, seed)
-    basis = OptimisticClustering(width=width_for(space.shape[0]), state_bounds=bounds)
-    return SarsaLambda(env, basis, prior_value=RUNNING_PRIOR, seed=seed)
+    table = getattr(env.unwrapped, "state_bounds", None)
+    if without == "units" and table is not None:
+        bounds = table
+    width = WIDTH if without == "budget" else width_for(space.shape[0])
+    basis = OptimisticClustering(width=width, state_bounds=bounds)
+    prior = 0.0 if without == "optimism" else RUNNING_PRIOR
+    step = {"alpha_bound": True} if without == "normalised_step" else {}
+    epsilon = 0.1 if without == "greedy" else 0.0
+    return SarsaLambda(env, basis, prior_value=prior, epsilon=epsilon, seed=seed, **step)
 
 
 def width_for(n_dims: int) -> float:

@@ -23,14 +23,16 @@ from okbc._io import NestingError, check_depth, parse_json
 from okbc._source import learning_code
 from okbc.agents import LEARNERS, LinearAgent
 from okbc.agents.base import NOT_SETTINGS
-from okbc.agents.recommended import make_agent
+from okbc.agents.recommended import ABLATIONS, ablated, make_agent
 from okbc.bases import BASES
 from okbc.envs import ENV_IDS, TASKS, OkbcEnv
 from okbc.validation import check_choice, check_int, check_keys
 
 # Constructor arguments of tasks and bases that are not experiment settings.
 _NOT_TASK_OR_BASIS_SETTINGS = frozenset({"self", "variant", "render_mode"})
-OWNERS = ("task", "basis", "learner")
+OWNERS = ("task", "basis", "learner", "agent")
+# basis="auto"'s one setting, for the any-task report's ablation only: make_agent has none.
+ABLATION = "ablation"
 DEFAULT_LEARNER = "sarsa_lambda"
 # A task setting that is not a constructor argument: the TimeLimit of the registered id
 # (gymnasium.make's max_episode_steps). None keeps the id's own: 200 for okbc/MountainCar-v0,
@@ -114,17 +116,19 @@ def _classes(task: str, basis: str, learner: str) -> dict[str, Any]:
 
 
 def setting_owners(task: str, basis: str, learner: str = DEFAULT_LEARNER) -> dict[str, str]:
-    """Which of "task", "basis" or "learner" each settable name belongs to."""
-    return {
+    """Which of "task", "basis", "learner" (or, for basis="auto", "agent") each settable name
+    belongs to."""
+    owners = {
         name: owner
         for owner, cls in _classes(task, basis, learner).items()
         for name in parameters(cls)
     }
+    return {**owners, ABLATION: "agent"} if basis == AUTO else owners
 
 
 def setting_defaults(task: str, basis: str, learner: str = DEFAULT_LEARNER) -> dict[str, Any]:
     """Every settable name's default (the constructors' defaults)."""
-    defaults: dict[str, Any] = {}
+    defaults: dict[str, Any] = {ABLATION: None} if basis == AUTO else {}
     for cls in _classes(task, basis, learner).values():
         defaults.update(parameters(cls))
     return defaults
@@ -239,7 +243,10 @@ class Experiment:
             task["max_episode_steps"] = check_int(TIME_LIMIT, time_limit, 1)
         env = gym.make(env_id(self.task, self.variant), **task)
         if self.basis == AUTO:
-            return make_agent(env, seed=self.run_seed(run))
+            without = parts["agent"].get(ABLATION)
+            if without is not None and without not in ABLATIONS:
+                raise ValueError(f"ablation must be one of {sorted(ABLATIONS)}, got {without!r}")
+            return ablated(env, self.run_seed(run), without)
         basis = BASES[self.basis](**parts["basis"])
         return LEARNERS[self.learner](env, basis, seed=self.run_seed(run), **parts["learner"])
 
@@ -276,7 +283,10 @@ def _resolve(exp: Experiment, agent: LinearAgent) -> str:
     task = {name: getattr(raw, name) for name in sorted(names)}
     task.update(env_id=env_id(exp.task, exp.variant), time_limit=agent.env.spec.max_episode_steps)
     learner = {name: getattr(agent, name) for name in agent.parameter_names()}
-    return json.dumps({"task": task, "basis": agent.basis.get_params(), "learner": learner})
+    resolved = {"task": task, "basis": agent.basis.get_params(), "learner": learner}
+    if exp.basis == AUTO:
+        resolved["agent"] = {ABLATION: exp.settings.get(ABLATION)}
+    return json.dumps(resolved)
 
 
 def check_size(name: str, value: object, limit: int, how: str) -> int:

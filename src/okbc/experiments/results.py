@@ -41,12 +41,18 @@ def smooth(curves: np.ndarray, window: int) -> np.ndarray:
 
 @dataclass
 class Results:
-    """An experiment and its records, each a (runs, episodes) array keyed by COLUMNS."""
+    """An experiment and its records, each a (runs, episodes) array keyed by COLUMNS.
+
+    ``score`` is the record a report ranks by (:meth:`per_run_mean`'s default): ``"steps"``,
+    or ``"return"`` with ``failure_return``, what each missing episode of a diverged run counts
+    as (the task's worst return, which only the suite that scores by return states)."""
 
     experiment: Experiment
     records: dict[str, np.ndarray]
     folder: Path
     meta: dict
+    score: str = "steps"
+    failure_return: float | None = None
 
     @property
     def steps(self) -> np.ndarray:
@@ -56,6 +62,8 @@ class Results:
     def scored(self, key: str = "steps") -> np.ndarray:
         """The records as reports score them: a diverged run's missing episodes count as
         failures (:func:`failure_steps`); other keys as recorded."""
+        if key == "return" and self.failure_return is not None:
+            return impute_failures(self.records[key], self.failure_return)
         if key != "steps":
             return self.records[key]
         return impute_failures(self.records[key], self.failure_steps)
@@ -65,10 +73,11 @@ class Results:
         return failure_steps(self.experiment)
 
     def per_run_mean(
-        self, key: str = "steps", first: int | None = None, last: int | None = None
+        self, key: str | None = None, first: int | None = None, last: int | None = None
     ) -> np.ndarray:
-        """Each run's mean of ``key`` over its first (or last) episodes, as scored."""
-        values = self.scored(key)
+        """Each run's mean of ``key`` (default: the score) over its first (or last) episodes,
+        as scored."""
+        values = self.scored(key or self.score)
         if first is not None:
             values = values[:, :first]
         if last is not None:

@@ -80,10 +80,20 @@ class Task:
     title: str
     basis_settings: dict = dataclasses.field(default_factory=dict)  # per basis name
     tuned_on: str | None = None  # another task whose tuning chooses this one's settings
+    # what ranks: steps per episode (the benchmark's), or the return per episode (the any-task
+    # suite's, higher is better), with the return a diverged run's missing episodes count as
+    score: str = "steps"
+    failure_return: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.score not in ("steps", "return"):
+            raise ValueError(f"score must be 'steps' or 'return', got {self.score!r}")
+        if (self.score == "return") != (self.failure_return is not None):
+            raise ValueError("a task scored by return states its failure_return, and only it")
 
     @property
     def higher_is_better(self) -> bool:
-        return TASK_CLASSES[self.task].longer_is_better
+        return self.score == "return" or TASK_CLASSES[self.task].longer_is_better
 
 
 # 4-d tasks hash their tiles: 8 exact tilings of 8^4 tiles would be 460,000 dense features.

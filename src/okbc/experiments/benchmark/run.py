@@ -43,13 +43,16 @@ from okbc.experiments.statistics import (
 from okbc.experiments.sweep import check_backend, read_unit, run_units
 
 
-def results_of(exp: Experiment, out: Path) -> Results:
-    """The units of ``exp`` under ``out``, as an experiment's Results."""
+def results_of(exp: Experiment, out: Path, task: Task | None = None) -> Results:
+    """The units of ``exp`` under ``out``, as an experiment's Results, scored as ``task``
+    says (default: by steps)."""
     runs = [read_unit(out, unit) for unit in units_of(exp)]
     if any(r is None for r in runs):
         raise RuntimeError(f"{out}: some units of {exp.label} have no complete results")
     records = {c: np.stack([r[c] for r in runs]) for c in COLUMNS}
-    return Results(exp, records, out, {})
+    if task is None:
+        return Results(exp, records, out, {})
+    return Results(exp, records, out, {}, task.score, task.failure_return)
 
 
 def benchmark(
@@ -60,10 +63,13 @@ def benchmark(
     scheduler: str | None = None,
     stream=sys.stderr,
     suite: Suite | None = None,
+    writer=write_report,
 ) -> Path:
     """Tune, choose, run and rank every method (resuming what ``out`` holds); write
     BENCHMARK.md, BENCHMARK.json and the figures into ``report_dir`` (default ``out``).
-    ``suite`` (default: okbc's, with the full or the short protocol) is what runs."""
+    ``suite`` (default: okbc's, with the full or the short protocol) is what runs, and
+    ``writer`` its report (the any-task suite's: :func:`okbc.experiments.benchmark.any_task.
+    write_report`)."""
     start = time.monotonic()
     suite = suite or Suite(FULL if full else SHORT)
     check_backend(workers, scheduler)
@@ -87,7 +93,7 @@ def benchmark(
             invocations[-1]["seconds"] = time.monotonic() - start
             write_invocations(out, invocations)
         say(stream, "benchmark: statistics (bootstrap intervals, permutation tests) and figures")
-        path = write_report(report_dir, suite, blocks, chosen, invocations, learning)
+        path = writer(report_dir, suite, blocks, chosen, invocations, learning)
     say(stream, f"report: {path}\nfigures: {report_dir / 'figures'}")
     return path
 
@@ -153,7 +159,7 @@ def _run(suite: Suite, out: Path, workers, scheduler, stream, pool) -> tuple[dic
     units = [u for exp in tuning.values() for u in units_of(exp)]
     run_units(units, out, workers, scheduler, stream, "benchmark: tuning", pool)
     say(stream, "benchmark: choosing each method's setting (bootstrap intervals)")
-    tuning_results = {k: results_of(exp, out) for k, exp in tuning.items()}
+    tuning_results = {k: results_of(exp, out, suite.task(k[0])) for k, exp in tuning.items()}
     learning = {"tuning": _per_method(tuning_results)}
     chosen = {
         (t.key, m.key): choose(suite.task(t.tuned_on or t.key), m, tuning_results, protocol)
@@ -177,7 +183,9 @@ def _run(suite: Suite, out: Path, workers, scheduler, stream, pool) -> tuple[dic
             experiments[t.key, m.key] = experiment(t, m, {}, runs, seed, protocol)
         units = [u for exp in experiments.values() for u in units_of(exp)]
         run_units(units, out, workers, scheduler, stream, f"benchmark: {block}", pool)
-        blocks[block] = {k: results_of(exp, out) for k, exp in experiments.items()}
+        blocks[block] = {
+            k: results_of(exp, out, suite.task(k[0])) for k, exp in experiments.items()
+        }
         learning[block] = _per_method(blocks[block])
     return blocks, chosen, learning
 

@@ -105,7 +105,8 @@ def test_every_method_has_the_same_budget_and_every_setting_builds():
     suite = Suite(bench.FULL)
     assert {len(m.settings_grid()) for m in suite.methods if m.tuned} == {suite.budget}
     untuned = [m.key for m in suite.methods if not m.tuned and m.ranked]
-    assert untuned == ["oc_true_online"]  # its defaults: one setting, fewer runs, never more
+    # optimistic clustering's defaults and make_agent: one setting each, fewer runs, never more
+    assert untuned == ["oc_true_online", "make_agent"]
     assert suite.method("oc_true_online").settings_grid() == [{}]
     for task, method in suite.pairs():
         for setting in method.settings_grid():

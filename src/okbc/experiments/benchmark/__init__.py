@@ -7,7 +7,8 @@ Sutton & Barto's protocol (Gymnasium's dynamics and random start, no 200-step li
 **Methods** (:data:`METHODS`): kernel clustering, O(k) Fourier (RL-Library's 2009 agent and the
 alpha/||c|| form), tile coding and RBF, okbc's state clustering, and the field's online bases
 (iFDD+, adaptive tile coding, rlpy's local Gaussians), with SARSA(lambda), true online
-SARSA(lambda) and online LSPI where the pair is affordable (LSPI's O(n^2) per step: Mountain
+SARSA(lambda) and online LSPI where the pair is affordable, and ``okbc.make_agent`` with its
+one setting (LSPI's O(n^2) per step: Mountain
 Car only, n <= 128). "Online bases side by side" sets each online basis's best learner beside
 the others'.
 
@@ -45,6 +46,7 @@ from okbc.experiments.benchmark.protocol import (
     FULL,
     GRIDS,
     LOCAL_GAUSSIANS,
+    MAKE_AGENT,
     METHODS,
     NEW_BASIS,
     ONLINE_BASES,
@@ -80,6 +82,7 @@ __all__ = [
     "GOAL_TASKS",
     "GRIDS",
     "LOCAL_GAUSSIANS",
+    "MAKE_AGENT",
     "METHODS",
     "NEW_BASIS",
     "ONLINE_BASES",

@@ -32,6 +32,7 @@ from okbc.envs.pendulum import MAX_SPEED, TORQUES
 from okbc.envs.puddle_world import PUDDLE_COST, PUDDLE_RADIUS
 from okbc.experiments.benchmark.protocol import (
     HASHED_TILES,
+    MAKE_AGENT,
     METHODS,
     RANDOM_POLICY,
     REPORT_SEED,
@@ -91,7 +92,6 @@ TASKS = (
 )  # fmt: skip
 
 
-MAKE_AGENT = Method("make_agent", "auto", SARSA, "okbc.make_agent (no setting)", {}, {})
 ABLATION_METHODS = tuple(
     Method(f"make_agent_without_{k}", "auto", SARSA, f"make_agent, {why}", {"ablation": k}, {},
            ranked=False)

@@ -438,6 +438,13 @@ METHODS += tuple(
 )
 
 
+# okbc's recommended agent: one setting, none chosen (okbc.make_agent, its own family).
+MAKE_AGENT = Method(
+    "make_agent", "auto", SARSA, "okbc.make_agent (no setting)", {}, {}, family="make_agent"
+)
+METHODS += (MAKE_AGENT,)
+
+
 # The aggregate's 0 on every task: a uniform random policy (epsilon = 1 picks every action
 # uniformly; what it learns meanwhile never acts), scored as every method is, on the same seeds.
 RANDOM_POLICY = Method(

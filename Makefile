@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: test reproduce results benchmark online-basis sigma0 reports lint bench docs clean
+.PHONY: test reproduce results benchmark any-task online-basis sigma0 reports lint bench docs clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -37,6 +37,11 @@ results: $(VENV)/.installed-test
 benchmark: $(VENV)/.installed-test
 	$(BIN)/okbc benchmark --full --out results/benchmark-full --report docs/results
 
+# docs/results/ANY_TASK.md: okbc.make_agent against every tuned method on 13 tasks (10 tuning
+# runs per setting, 20 report runs); it shares the benchmark's units on the benchmark's tasks.
+any-task: $(VENV)/.installed-test
+	$(BIN)/okbc benchmark --suite any-task --full --out results/benchmark-full --report docs/results
+
 # docs/results/ONLINE_BASIS.md: optimistic state clustering's ablation on tuning seeds (360
 # runs, most of them growing thousands of centres on Acrobot and Cart-Pole) and its benchmark
 # rows; after `make benchmark`.
@@ -59,7 +64,7 @@ sigma0: $(VENV)/.installed-test
 	$(BIN)/python docs/results/sigma0/choose.py
 
 # Every committed report, at one revision: the benchmark first, since ONLINE_BASIS reads it.
-reports: benchmark online-basis results sigma0
+reports: benchmark any-task online-basis results sigma0
 
 lint: $(VENV)/.installed-test
 	$(BIN)/ruff check src tests benchmarks

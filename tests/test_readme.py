@@ -11,8 +11,13 @@ README = ROOT / "README.md"
 DOCS = ROOT / "docs"
 
 
-def run_example(path: Path, tmp_path, monkeypatch) -> dict:
-    code = re.search(r"```python\n(.*?)```", path.read_text(), re.S).group(1)
+def blocks(path: Path) -> list[str]:
+    return re.findall(r"```python\n(.*?)```", path.read_text(), re.S)
+
+
+def run_example(path: Path, tmp_path, monkeypatch, index: int = 1) -> dict:
+    """Run the ``index``-th Python block of ``path`` (the second: the first is make_agent's)."""
+    code = blocks(path)[index]
     monkeypatch.chdir(tmp_path)
     namespace: dict = {}
     exec(compile(code, str(path), "exec"), namespace)
@@ -29,8 +34,16 @@ def test_readme_python_example_runs(tmp_path, monkeypatch):
 
 
 def code_lines(path: Path) -> list[str]:
-    code = re.search(r"```python\n(.*?)```", path.read_text(), re.S).group(1)
-    return [line for line in code.splitlines() if line.strip()]
+    return [line for line in blocks(path)[1].splitlines() if line.strip()]
+
+
+def test_the_make_agent_examples_run(tmp_path, monkeypatch):
+    from okbc.agents import SarsaLambda
+
+    for path in (README, DOCS / "getting-started.md"):
+        agent = run_example(path, tmp_path, monkeypatch, index=0)["agent"]
+        assert isinstance(agent, SarsaLambda) and agent.episodes_done == 100
+        assert agent.prior_value == "max_return"
 
 
 def test_getting_started_example_runs(tmp_path, monkeypatch):

@@ -413,6 +413,10 @@ def cmd_info(args: argparse.Namespace) -> int:
     for name, cls in BASES.items():
         lines.append(f"  {name}: {inspect.getdoc(cls).splitlines()[0]}")
         lines += _describe_parameters(cls)
+    lines.append(
+        f"  {AUTO}: okbc.make_agent's agent (optimistic state clustering, SARSA(lambda), every "
+        "setting from the task): no basis or learner setting"
+    )
     lines.append(f"\nLearners (--learner, default {DEFAULT_LEARNER}), settings for --set:")
     for name, cls in LEARNERS.items():
         lines.append(f"  {name}: {inspect.getdoc(cls).splitlines()[0]}")

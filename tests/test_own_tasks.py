@@ -96,30 +96,45 @@ def test_hashed_uniforms_are_uniform_and_keyed():
 
 
 @pytest.mark.parametrize("n_dims", range(1, 9))
-def test_navigation_in_every_dimension(n_dims):
-    env = Navigation(n_dims=n_dims)
+def test_navigation_moves_its_goal_coordinates_and_the_others_drift(n_dims):
+    goal_dims = min(2, n_dims)
+    env = Navigation(n_dims=n_dims, goal_dims=goal_dims)
     obs, _ = env.reset(seed=n_dims)
-    assert obs.shape == (n_dims,) and env.action_space.n == 2 * n_dims
-    assert (obs >= 0).all() and (obs <= 0.1).all()
-    for d in range(n_dims):
+    assert obs.shape == (n_dims,) and env.action_space.n == 2 * goal_dims
+    assert (obs[:goal_dims] <= 0.1).all() and (obs >= 0).all() and (obs <= 1).all()
+    drift = []
+    for d in range(goal_dims):
         before = env.state[:n_dims].copy()
         env.step(2 * d)  # coordinate d up
         change = env.state[:n_dims] - before
         assert change[d] == pytest.approx(0.05, abs=0.05)
-        assert np.delete(np.abs(change), d).max(initial=0) < 0.05
-    env.state = np.concatenate([np.full(n_dims, 0.95), [5.0, 0.0]])
-    assert env.step(0)[2]  # every coordinate at least 0.9: the goal
+        assert np.delete(np.abs(change[:goal_dims]), d).max(initial=0) < 0.05
+        drift.append(change[goal_dims:])
+    env.state = np.concatenate([np.full(n_dims, 0.95), [goal_dims, 5.0, 0.0]])
+    assert env.step(0)[2]  # every goal coordinate at least 0.9, whatever the drifting ones
 
 
-def test_navigation_ends_only_when_every_coordinate_reaches_the_goal():
-    env = Navigation(n_dims=3)
+def test_the_drifting_coordinates_move_by_the_stated_noise_and_do_not_end_the_episode():
+    env = Navigation(n_dims=6, goal_dims=2)
     env.reset(seed=0)
-    env.state = np.array([0.99, 0.99, 0.5, 5.0, 0.0])
-    assert not env.step(0)[2]
-    env.state = np.array([0.99, 0.99, 0.99, 5.0, 0.0])
-    assert env.step(0)[2]
+    changes = []
+    for counter in range(3000):
+        state = np.array([0.5, 0.5, 0.5, 0.5, 0.5, 0.5, 2, 77.0, float(counter)])
+        env.state, env._done = state, False
+        env.step(1)
+        changes.append(env.state[2:6] - 0.5)
+    changes = np.array(changes)
+    assert changes.std(axis=0) == pytest.approx([0.05] * 4, rel=0.08)
+    assert abs(changes.mean()) < 0.003
+    env.state = np.array([0.99, 0.5, 0.99, 0.99, 0.99, 0.99, 2, 77.0, 0.0])
+    assert not env.step(0)[2]  # the second goal coordinate is at 0.5
+
+
+def test_navigation_refuses_impossible_dimensions():
     with pytest.raises(ValueError, match="n_dims"):
         Navigation(n_dims=9)
+    with pytest.raises(ValueError, match="goal_dims"):
+        Navigation(n_dims=3, goal_dims=4)
 
 
 @pytest.mark.parametrize("env_id", ["okbc/MountainCar-RLGlue-v0", *OWN])

@@ -7,8 +7,8 @@ and ``okbc/Acrobot-v1`` are Gymnasium's tasks step for step (same limits and rew
 RL-Library tasks the paper ran, with a step cap of ``RLGLUE_MAX_STEPS`` (override with
 ``gymnasium.make(id, max_steps=...)``); ``okbc/PuddleWorld-v0``, ``okbc/Pendulum-v0`` and
 ``okbc/Navigation-v0`` are okbc's own (variant ``"okbc"``), tasks none of okbc's methods was
-developed on: Sutton's puddles, a swing-up whose return is not a step count, and a 6-d (1-8)
-navigation.
+developed on: Sutton's puddles, a swing-up whose return is not a step count, and a navigation
+among 6 (1-8) observed coordinates, most of them drifting noise.
 """
 
 from __future__ import annotations

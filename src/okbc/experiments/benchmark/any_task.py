@@ -6,8 +6,9 @@ on the benchmark's tasks and on tasks none of okbc's methods was developed on
 +1 a step), MountainCar-v0 with a 5,000-step limit and Acrobot-v1 (its 6-d observation);
 Acrobot (RL-Glue) with rewards times 100 and CartPole-v1 with rewards shifted to +0.5 a step;
 okbc's own Puddle World (a return that is not a step count), discrete pendulum (a regulation)
-and 6-d Navigation. Every task is scored by its return per episode (higher is better), over
-all episodes; a diverged run's missing episodes count as the task's worst return.
+and Navigation among 6 coordinates, 4 of them drifting noise. Every task is scored by its
+return per episode (higher is better), over all episodes; a diverged run's missing episodes
+count as the task's worst return.
 
 **Methods**: every tuned method of the benchmark (each family x learner, the benchmark's grid
 and tuning budget, tuned on this task's own tuning seeds: the references), ``make_agent`` (one
@@ -87,7 +88,8 @@ TASKS = (
          score="return", failure_return=1000 * WORST_PUDDLE_STEP),
     Task("pendulum", "pendulum", "okbc", 100, {}, "Pendulum swing-up, three torques (okbc's)",
          score="return", failure_return=200 * WORST_PENDULUM_STEP),
-    Task("navigation_6d", "navigation", "okbc", 100, {}, "Navigation, 6-d (okbc's)",
+    Task("navigation_6d", "navigation", "okbc", 100, {},
+         "Navigation, 2 of 6 coordinates moved (okbc's)",
          HASHED_TILES, score="return", failure_return=-1000.0),
 )  # fmt: skip
 

@@ -29,6 +29,14 @@ with a Box observation and Discrete actions (the evidence: ``docs/results/ANY_TA
   up to ``BUDGET_DIMS`` dimensions; beyond, the width that keeps (1 / width)^d at
   (1 / WIDTH)^BUDGET_DIMS, so the centres needed to cover the unit cube stop growing
   exponentially with the dimension.
+
+Developed with about 90 runs of it on seeds 7000-7001 of the any-task suite's tasks (disjoint
+from every seed a report draws). Two findings shaped it: the same width budget from 2
+dimensions on (0.22 in 4-d) lost Acrobot (RL-Glue: 10,000 steps an episode) and Cart-Pole (9
+steps), so 4-d tasks keep 0.05; and in a 6-d cube whose whole volume is reachable no method
+learned (make_agent, Fourier and tile coding all at the 1,000-step limit), so okbc's 6-d task
+has 2 coordinates to move among 4 that drift. What is left open: the optimism explores every
+cell it can reach, which in a task of many relevant dimensions is more than any episode budget.
 """
 
 from __future__ import annotations

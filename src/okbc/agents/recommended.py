@@ -5,7 +5,9 @@
 
 It is optimistic state clustering (:class:`~okbc.bases.OptimisticClustering`) with SARSA(lambda),
 gamma = 1, and nothing chosen per task. Each ingredient is a principle meant to hold on any task
-with a Box observation and Discrete actions (the evidence: ``docs/results/ANY_TASK.md``):
+with a Box observation and Discrete actions (the evidence will be ``docs/results/ANY_TASK.md``,
+``okbc benchmark --suite any-task --full``, not generated yet; the development runs below
+meanwhile):
 
 * **Optimism relative to the returns seen**, not to Q = 0 (``prior_value="max_return"``): Q is
   the highest return-to-go seen so far wherever nothing has been learned, so an untried action
@@ -16,8 +18,9 @@ with a Box observation and Discrete actions (the evidence: ``docs/results/ANY_TA
   weights scales with the rewards at any step size, and the prior scales with the returns, so
   rewards times c > 0 give the same actions and Q times c (tested: a prior fixed in reward
   units breaks it). The step moves Q(s, a) by a fixed fraction of the TD error however many
-  centres overlap (alpha / phi^T phi with the basis's alpha of 0.25: Dabney & Barto's bound is
-  the alternative compared in ``docs/results/ANY_TASK.md``).
+  centres overlap (alpha / phi^T phi with the basis's alpha of 0.25; Dabney & Barto's bound is
+  the alternative the any-task suite's ablation compares: in development runs it learned worse
+  on all six tasks tried).
 * **No epsilon**: greedy, with ties at random; optimism explores.
 * **A unit of length per dimension from the task, not the user**: the observation space's
   bounds where they are finite and not absurdly wide, else the range of the states a uniform

@@ -185,3 +185,12 @@ def test_okbc_run_env_refuses_task_and_variant_beside_it(capsys):
     with pytest.raises(SystemExit):
         cli.main(["run", "--env", "CartPole-v1", "--task", "cartpole"])
     assert "--env names the task" in capsys.readouterr().err
+
+
+def test_okbc_plot_draws_a_make_agent_folder_on_mountain_car(tmp_path, capsys):
+    out = tmp_path / "run"
+    args = ["run", "--env", "okbc/MountainCar-RLGlue-v0", "--episodes", "2", "--runs", "1"]
+    assert cli.main([*args, "--set", "max_steps=300", "--out", str(out)]) == 0
+    assert cli.main(["plot", str(out), "--out", str(tmp_path / "figures")]) == 0
+    assert (tmp_path / "figures" / "learning_curves.png").stat().st_size > 5_000
+    assert "okbc.make_agent" in (tmp_path / "figures" / "learning_curves.svg").read_text()

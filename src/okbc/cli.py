@@ -335,7 +335,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
     written += figures.basis_sizes(results, out / "basis_size")
     for result in results:
         exp = result.experiment
-        if exp.task == "mountain_car" and hasattr(BASES[exp.basis], "centroids"):
+        if exp.task == "mountain_car" and hasattr(BASES.get(exp.basis), "centroids"):
             agent = agent_file(result.folder, 0)
             written += figures.mountain_car_clusters(agent, out / f"clusters-{result.folder.name}")
     print("\n".join(str(p) for p in written))

@@ -853,6 +853,20 @@ def _restore_env_rng(env: gym.Env, state: object, path: Path) -> None:
 SAMPLED_STEPS = 2000
 
 
+def random_states(env: gym.Env, steps: int, reset_seed: int, action_seed: int) -> np.ndarray:
+    """The observations of ``env`` over ``steps`` uniform random actions from a reset with
+    ``reset_seed`` (resetting at every episode's end), one row each."""
+    obs, _ = env.reset(seed=reset_seed)
+    env.action_space.seed(action_seed)
+    seen = [np.asarray(obs, dtype=np.float64)]
+    for _ in range(steps):
+        obs, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        seen.append(np.asarray(obs, dtype=np.float64))
+        if terminated or truncated:
+            seen.append(np.asarray(env.reset()[0], dtype=np.float64))
+    return np.array(seen)
+
+
 def suggested_bounds(env: gym.Env, dims: list[int]) -> str:
     """A suggestion of ``state_bounds`` for ``env``'s unbounded dimensions ``dims``: the range
     of the states a uniform random policy reaches in a fresh copy of the env (made from its
@@ -862,18 +876,10 @@ def suggested_bounds(env: gym.Env, dims: list[int]) -> str:
         return ""
     try:
         probe = gym.make(env.spec)
-        obs, _ = probe.reset(seed=0)
-        probe.action_space.seed(0)
-        seen = [np.asarray(obs, dtype=np.float64)]
-        for _ in range(SAMPLED_STEPS):
-            obs, _, terminated, truncated, _ = probe.step(probe.action_space.sample())
-            seen.append(np.asarray(obs, dtype=np.float64))
-            if terminated or truncated:
-                seen.append(np.asarray(probe.reset()[0], dtype=np.float64))
+        states = random_states(probe, SAMPLED_STEPS, 0, 0)
         probe.close()
     except Exception:  # any env may fail in its own way: the suggestion is only a help
         return ""
-    states = np.array(seen)
     low, high = states.min(axis=0), states.max(axis=0)
     margin = np.maximum((high - low) / 2, 1e-3)
     space = env.observation_space

@@ -47,11 +47,11 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from okbc.agents.base import RUNNING_PRIOR, check_spaces, resolve_env
+from okbc.agents.base import RUNNING_PRIOR, SAMPLED_STEPS, check_spaces, random_states, resolve_env
 from okbc.agents.sarsa_lambda import SarsaLambda
 from okbc.bases.optimistic_clustering import OptimisticClustering
 
-PROBE_STEPS = 2000  # random-policy steps that measure the states' range where the space does not
+PROBE_STEPS = SAMPLED_STEPS  # random-policy steps measuring the range a space does not state
 WIDENING = 0.5  # of the range, on each side: a learned policy goes further than a random one
 # A declared span this many times the probe's range is no unit of length (float32's largest
 # number as a bound, a 10^6 m wall around a 1 m task).
@@ -153,18 +153,10 @@ def probe_states(env: gym.Env, seed: int | None, steps: int = PROBE_STEPS) -> np
         except (ValueError, TypeError, gym.error.Error):  # a wrapper that cannot be remade
             probe = env
     try:
-        obs, _ = probe.reset(seed=probe_seed)
-        probe.action_space.seed(action_seed)
-        seen = [np.asarray(obs, dtype=np.float64)]
-        for _ in range(steps):
-            obs, _, terminated, truncated, _ = probe.step(probe.action_space.sample())
-            seen.append(np.asarray(obs, dtype=np.float64))
-            if terminated or truncated:
-                seen.append(np.asarray(probe.reset()[0], dtype=np.float64))
+        states = random_states(probe, steps, probe_seed, action_seed)
     finally:
         if probe is not env:
             probe.close()
-    states = np.array(seen)
     if not np.isfinite(states).all():
         raise ValueError("the environment returned non-finite observations to random actions")
     return states

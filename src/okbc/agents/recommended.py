@@ -98,10 +98,8 @@ def ablated(env: gym.Env | str, seed: int | None = None, without: str | None = N
     if without is not None and without not in ABLATIONS:
         raise ValueError(f"ablation must be one of {sorted(ABLATIONS)}, got {without!r}")
     space, _ = check_spaces(env)
-    bounds = state_bounds(env, seed)
-    table = getattr(env.unwrapped, "state_bounds", None)
-    if without == "units" and table is not None:
-        bounds = table
+    table = getattr(env.unwrapped, "state_bounds", None) if without == "units" else None
+    bounds = table if table is not None else state_bounds(env, seed)  # no probe it would drop
     width = WIDTH if without == "budget" else width_for(space.shape[0])
     basis = OptimisticClustering(width=width, state_bounds=bounds)
     prior = 0.0 if without == "optimism" else RUNNING_PRIOR

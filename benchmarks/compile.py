@@ -9,11 +9,19 @@ For each revision, in a new process with numba's disk cache empty, then warm:
 3. a new task, a new variant and a new learner, each right after, the cache holding what came
    before: what a combination of pieces already compiled costs (a task is called through a
    pointer from this tree's episode, so a new task or variant compiles only its own step);
-4. ``okbc --help``.
+4. the same run right after an edit of ``okbc/cli.py`` (a module with no compiled code): what
+   a contributor's edit outside the kernels costs the next run;
+5. ``okbc --help``.
+
+With ``--registry``, this tree alone: every basis x learner's episode on both paths and every
+task's functions compiled into an empty cache, one basis per process over ``--workers``
+processes: what a test suite that runs every combination pays for compiling (wall and CPU).
 
     python benchmarks/compile.py [--baseline REV] [--rounds N]
+    python benchmarks/compile.py --registry [--workers N]
 
-The baseline is checked out with ``git worktree`` into a temporary folder and imported through
+The baseline is checked out with ``git worktree`` into a temporary folder, this tree's sources
+copied beside it (the edit is made to the copies), and both are imported through
 ``PYTHONPATH`` by this tree's interpreter (same packages).
 """
 
@@ -21,6 +29,8 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
+import shutil
 import statistics
 import subprocess
 import sys
@@ -37,8 +47,14 @@ STEPS = [  # (label, arguments); each after the previous ones, in one cache
     ("new task (acrobot)", [*RUN, "--task", "acrobot"]),
     ("new variant (gymnasium)", [*RUN, "--task", "mountain_car", "--variant", "gymnasium"]),
     ("new learner (true online)", [*RUN, "--task", "mountain_car", "--learner", TRUE_ONLINE]),
+    ("after an edit of cli.py", [*RUN, "--task", "mountain_car"]),
     ("okbc --help", ["--help"]),
 ]
+EDITED = {"after an edit of cli.py": "okbc/cli.py"}  # step label -> the file edited before it
+# Where --registry runs each basis x learner: any task serves (the episode calls the task through
+# pointers); settings that keep every learner within its max_features.
+REGISTRY_ENV, REGISTRY_STEPS = "okbc/MountainCar-RLGlue-v0", 20
+SMALL = {"tile_coding": {"n_tilings": 4, "n_tiles": 4, "memory_size": 512}, "rbf": {"n_centers": 4}}
 
 
 def timed_command(source: Path, cache: Path, out: Path, arguments: list[str]) -> float:
@@ -51,23 +67,74 @@ def timed_command(source: Path, cache: Path, out: Path, arguments: list[str]) ->
     return time.perf_counter() - start
 
 
+def compile_basis(basis_name: str) -> tuple[str, float]:
+    """Run one short episode of every learner over ``basis_name`` on both paths (or, for
+    "tasks", compile every task's functions); returns (name, seconds)."""
+    import gymnasium as gym
+
+    from okbc.agents import LEARNERS
+    from okbc.agents import _kernels as K
+    from okbc.bases import BASES
+    from okbc.envs import ENV_IDS
+
+    start = time.perf_counter()
+    if basis_name == "tasks":
+        for env_id in ENV_IDS.values():
+            task = gym.make(env_id).unwrapped.compiled_task
+            K.task_functions(task.step, task.observe)
+    else:
+        env = gym.make(REGISTRY_ENV, max_steps=REGISTRY_STEPS)
+        for learner in LEARNERS.values():
+            for path in ("compiled", "generic"):
+                basis = BASES[basis_name](**SMALL.get(basis_name, {}))
+                learner(env, basis, seed=0, path=path).learn(episodes=1)
+    return basis_name, time.perf_counter() - start
+
+
+def registry(workers: int) -> None:
+    import multiprocessing
+
+    from okbc.bases import BASES
+
+    with tempfile.TemporaryDirectory() as cache:
+        os.environ["NUMBA_CACHE_DIR"] = cache  # the workers inherit it
+        start = time.perf_counter()
+        with multiprocessing.get_context("spawn").Pool(workers) as pool:
+            for name, seconds in pool.imap(compile_basis, ["tasks", *BASES]):
+                print(f"{name:<24}{seconds:>8.1f} s")
+        wall = time.perf_counter() - start
+    cpu = resource.getrusage(resource.RUSAGE_CHILDREN)
+    print(f"every basis x learner x path and every task, an empty cache, {workers} processes: "
+          f"{wall:.0f} s wall, {cpu.ru_utime + cpu.ru_stime:.0f} s CPU")  # fmt: skip
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--baseline", default="c89c14d")
     parser.add_argument("--rounds", type=int, default=2)
+    parser.add_argument("--registry", action="store_true")
+    parser.add_argument("--workers", type=int, default=os.cpu_count())
     args = parser.parse_args()
+    if args.registry:
+        registry(args.workers)
+        return
     with tempfile.TemporaryDirectory() as scratch:
         scratch = Path(scratch)
         baseline = scratch / "baseline"
         subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(baseline),
                         args.baseline], check=True, capture_output=True)  # fmt: skip
+        this = scratch / "this" / "src"
+        shutil.copytree(ROOT / "src", this, ignore=shutil.ignore_patterns("__pycache__"))
         try:
-            trees = {args.baseline: baseline / "src", "this tree": ROOT / "src"}
+            trees = {args.baseline: baseline / "src", "this tree": this}
             times: dict[tuple[str, str], list[float]] = {}
             for round_ in range(args.rounds):
                 for name, source in trees.items():
                     cache = scratch / f"cache-{round_}-{name.replace(' ', '_')}"
                     for label, arguments in STEPS:
+                        if label in EDITED:
+                            with open(source / EDITED[label], "a") as edited:
+                                edited.write(f"# edited in round {round_}\n")
                         seconds = timed_command(source, cache, scratch / "out", arguments)
                         times.setdefault((name, label), []).append(seconds)
         finally:

@@ -636,3 +636,66 @@ def test_a_method_developed_beyond_its_grid_says_so_in_its_row(tiny):
             if x.startswith(f"| {row['rank']} | {row['title']}{mark} |")
         )
         assert ("developed beyond the grid" in line) == developed
+
+
+def test_make_agent_is_tested_against_the_best_other_and_every_defaults_row():
+    """Its goal's tally follows the verdicts: on Mountain Car (fewer steps better) it is ahead
+    of both defaults rows and tied with the best; on Cart-Pole (longer better) a defaults row
+    beats it and the best is ahead of it, in the report block and not in the confirmation."""
+    from okbc.experiments.benchmark.rows import make_agent_verdicts
+
+    rng = np.random.default_rng(1)
+    car_key, pole_key = "mountain_car", "cartpole_rlglue_reward"
+
+    def runs(mean):
+        return Runs(mean + rng.normal(0, 1, 30))
+
+    means = {  # (task, method) -> mean per-run AUC, per block
+        "report": {
+            (car_key, "make_agent"): 100, (car_key, "kc_sarsa"): 100,
+            (car_key, "fourier"): 150, (car_key, "rbf_lspi"): 130,
+            (pole_key, "make_agent"): 100, (pole_key, "kc_sarsa"): 200,
+            (pole_key, "fourier"): 150, (pole_key, "rbf_lspi"): 50,
+        },
+    }  # fmt: skip
+    means["confirmation"] = {**means["report"], (pole_key, "kc_sarsa"): 100}
+    blocks = {b: {k: runs(v) for k, v in m.items()} for b, m in means.items()}
+    tables = {
+        t.key: {
+            "ranked": sorted(
+                ({"method": k, "rank": 0, "auc_mean": means["report"][t.key, k]}
+                 for k in ("make_agent", "kc_sarsa")),
+                key=lambda r: -r["auc_mean"] if t.higher_is_better else r["auc_mean"],
+            ),
+            "defaults": [{"method": "fourier"}, {"method": "rbf_lspi"}],
+        }
+        for t in TASKS
+    }  # fmt: skip
+    for table in tables.values():
+        for rank, row in enumerate(table["ranked"], 1):
+            row["rank"] = rank
+    suite = Suite(TINY, TASKS, (*METHODS, bench.MAKE_AGENT), None)
+    summaries = {s["task"]: s for s in make_agent_verdicts(suite, blocks, tables)}
+    car, pole = summaries[car_key], summaries[pole_key]
+    assert car["goal_task"] and pole["goal_task"]
+    for block in ("report", "confirmation"):
+        assert car[block]["vs_best_other"]["rival"] == "kc_sarsa"
+        assert car[block]["vs_best_other"]["verdict"] == "not shown different"
+        assert car[block]["first_or_tied"] and car[block]["defaults_beaten"] == 2
+        assert [d["verdict"] for d in pole[block]["vs_defaults"]] == [
+            "worse", "beats it, intervals apart"
+        ]  # fmt: skip
+        assert pole[block]["defaults_beaten"] == 1
+    assert pole["report"]["vs_best_other"]["verdict"] == "worse"
+    assert not pole["report"]["first_or_tied"]
+    assert pole["confirmation"]["first_or_tied"]  # level with the best on those runs
+    text = "\n".join(bench.report.make_agent_section(suite, list(summaries.values())))
+    assert (
+        "- Report block: better than every defaults row on 1 of 2 tasks; first or tied with "
+        "the best on 1 of 2 of the goal's tasks." in text
+    )
+    assert (
+        "- Confirmation block: better than every defaults row on 1 of 2 tasks; first or "
+        "tied with the best on 2 of 2 of the goal's tasks." in text
+    )
+    assert "1 of 2 (not: Fourier)" in text and "2 of 2 |" in text

@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 import os
 import subprocess
+from pathlib import Path
 import sys
 
 SCRIPT = """
@@ -78,3 +79,34 @@ def test_a_task_whose_step_returns_other_types_is_refused_by_name():
 
     with pytest.raises(TypeError, match=r"float32_step does not compile as .*float64, bool\)"):
         K.task_functions(float32_step, observe)
+
+
+def test_the_compile_key_covers_every_compiled_module_and_no_other(tmp_path, monkeypatch):
+    """Editing the command line or the experiments compiles nothing afresh; editing a module
+    with compiled code does (numba watches only the specialised copy's own file)."""
+    from okbc import _source
+
+    compiled = {p.resolve() for p in _source._compiled_files()}
+    for path in _source.PACKAGE.rglob("*.py"):
+        uses_numba = "njit" in path.read_text(encoding="utf-8")
+        if uses_numba and path.name != "_source.py":
+            assert path.resolve() in compiled, f"{path} compiles code outside the compile key"
+
+    def digest_with(edited: str) -> str:
+        original = Path.read_bytes
+
+        def read_bytes(path):
+            data = original(path)
+            return data + b"\n# edited\n" if path.name == edited else data
+
+        monkeypatch.setattr(Path, "read_bytes", read_bytes)
+        try:
+            return _source.digest.__wrapped__()
+        finally:
+            monkeypatch.setattr(Path, "read_bytes", original)
+
+    before = _source.digest.__wrapped__()
+    assert digest_with("cli.py") == before
+    assert digest_with("figures.py") == before
+    assert digest_with("fourier.py") != before
+    assert digest_with("_rng.py") != before

@@ -26,13 +26,19 @@ LEARNING_CODE = (
 )
 
 
+# The modules that hold numba-compiled code, or constants it reads: what a compiled kernel is.
+# Editing the command line, the experiments or the figures compiles nothing afresh.
+COMPILED_CODE = ("envs", "bases", "agents", "_rng.py", "_vecmath.py", "_jit.py")
+
+
 @functools.cache
 def digest() -> str:
-    """SHA-256 of all of okbc's modules as they are written (what names a compiled kernel).
-    Their bytes, not their code (:func:`_hash`): parsing every module took a second or more of
-    every start, and numba recompiles a module whose file changed anyway."""
+    """SHA-256 of okbc's modules that hold compiled code (:data:`COMPILED_CODE`) as they are
+    written: what names a specialised kernel, which inlines functions of all of them while
+    numba watches only its own file. Their bytes, not their code (:func:`_hash`): parsing every
+    module took a second or more of every start."""
     hasher = hashlib.sha256()
-    for path in _files(PACKAGE):
+    for path in _compiled_files():
         hasher.update(path.relative_to(PACKAGE).as_posix().encode() + b"\0")
         hasher.update(path.read_bytes())
     return hasher.hexdigest()
@@ -40,8 +46,13 @@ def digest() -> str:
 
 @functools.cache
 def own_files() -> frozenset[str]:
-    """The paths of okbc's own modules (resolved), which :func:`digest` covers."""
-    return frozenset(str(p.resolve()) for p in _files(PACKAGE))
+    """The paths (resolved) of the modules :func:`digest` covers: a kernel from any other file
+    (a basis or learner of the user's own) is named by its file's code instead."""
+    return frozenset(str(p.resolve()) for p in _compiled_files())
+
+
+def _compiled_files() -> list[Path]:
+    return [p for part in COMPILED_CODE for p in _files(PACKAGE / part)]
 
 
 def _hash(files: list[Path]) -> str:

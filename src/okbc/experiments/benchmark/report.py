@@ -20,6 +20,7 @@ from okbc.experiments.benchmark.protocol import (
     CONFIRMATION_SEED,
     DEVELOPMENT,
     FULL,
+    MAKE_AGENT,
     NEW_BASIS,
     NOT_RUN,
     ONLINE_BASES,
@@ -30,6 +31,9 @@ from okbc.experiments.benchmark.protocol import (
     Task,
 )
 from okbc.experiments.benchmark.rows import (
+    BETTER,
+    GOAL_TASKS,
+    make_agent_verdicts,
     new_basis_verdicts,
     sutton_barto_record,
     task_rows,
@@ -374,6 +378,67 @@ def new_basis_section(suite: Suite, verdicts: dict) -> list[str]:
     return [*lines, ""]
 
 
+def make_agent_section(suite: Suite, summaries: list[dict]) -> list[str]:
+    """okbc.make_agent with its one setting against the best other method and every defaults
+    row, per task, with the goal's tally in each block."""
+    if not summaries:
+        return []
+    titles = {t.key: t.title for t in suite.tasks}
+    blocks = [b for b in BLOCKS if b in summaries[0]]
+    goal_titles = ", ".join(titles[k] for k in GOAL_TASKS if k in titles)
+    lines = [
+        f"## {MAKE_AGENT.title}: one setting against the best and every defaults row\n",
+        "Per task, okbc.make_agent's AUC against the best other ranked method and against "
+        f"every method's defaults row ({TEST_NAME}, Holm over every pair of every task in each "
+        "block; *better*: the difference's interval excludes 0 and the adjusted p < 0.05, in "
+        "make_agent's favour). Its goal: better than every defaults row on every task, and "
+        f"first or tied with the best on {goal_titles}, in "
+        + " and ".join(f"the {b} block" for b in blocks)
+        + ".\n",
+    ]
+    for block in blocks:
+        beats_all = [
+            s for s in summaries if s[block]["defaults_beaten"] == len(s[block]["vs_defaults"])
+        ]
+        goal = [s for s in summaries if s["goal_task"]]
+        level = [s for s in goal if s[block]["first_or_tied"]]
+        lines.append(
+            f"- {block.capitalize()} block: better than every defaults row on {len(beats_all)} "
+            f"of {len(summaries)} tasks; first or tied with the best on {len(level)} of "
+            f"{len(goal)} of the goal's tasks."
+        )
+    lines += [
+        "",
+        "| task | rank | vs the best other: method, difference [95% CI], Holm p, verdict "
+        "| defaults rows it is better than |"
+        + "".join(f" {b}: vs best, defaults |" for b in blocks[1:]),
+        "|---|---|---|---|" + "---|" * len(blocks[1:]),
+    ]
+    for s in summaries:
+        report = s["report"]
+        best = report["vs_best_other"]
+
+        def defaults_text(block_numbers):
+            missed = [
+                suite.method(d["rival"]).title
+                for d in block_numbers["vs_defaults"]
+                if d["verdict"] not in BETTER
+            ]
+            count = f"{block_numbers['defaults_beaten']} of {len(block_numbers['vs_defaults'])}"
+            return count + (f" (not: {'; '.join(missed)})" if missed else "")
+
+        line = (
+            f"| {titles[s['task']]} | {s['rank']} | {suite.method(best['rival']).title}, "
+            f"{_difference_text(best)}, {best['p_holm']:.2g}, {best['verdict']} | "
+            f"{defaults_text(report)} |"
+        )
+        for b in blocks[1:]:
+            other = s[b]["vs_best_other"]
+            line += f" {_difference_text(other)}, {other['verdict']}; {defaults_text(s[b])} |"
+        lines.append(line)
+    return [*lines, ""]
+
+
 def _difference_text(r: dict) -> str:
     low, high = r["difference_ci"]
     return f"{r['difference']:+,.0f} [{low:+,.0f}, {high:+,.0f}]"
@@ -564,11 +629,13 @@ def write_report(
     for task in suite.tasks:
         lines += _table(task, tables[task.key])
     verdicts = new_basis_verdicts(suite, blocks, rows_by_task)
+    agent_verdicts = make_agent_verdicts(suite, blocks, tables)
     lines += [
         *aggregate_section(numbers, suite, marked),
         *defaults_section(suite, tables, numbers),
         *online_bases_section(suite, rows_by_task),
         *new_basis_section(suite, verdicts),
+        *make_agent_section(suite, agent_verdicts),
         "## Where kernel clustering stands\n",
         *clustering_standing(suite, rows_by_task),
         "",
@@ -591,6 +658,7 @@ def write_report(
         },
         "sutton_barto_check": check,
         "new_basis": verdicts,
+        "make_agent": agent_verdicts,
         "not_run": NOT_RUN,
     }
     if numbers is not None:

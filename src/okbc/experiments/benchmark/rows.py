@@ -14,6 +14,7 @@ from okbc.experiments.benchmark.protocol import (
     COLLAPSE_FACTOR,
     CRITERION,
     DEVELOPED,
+    MAKE_AGENT,
     NEW_BASIS,
     SUTTON_BARTO_FIRST_50,
     TUNING_SEED,
@@ -328,6 +329,54 @@ def new_basis_verdicts(suite: Suite, blocks: dict, rows_by_task: dict) -> dict[s
             }
         )
     return {"comparisons": records, "sutton_barto": sutton_barto}
+
+
+BETTER = ("beats it, intervals apart", "better, but the intervals overlap")  # pair verdicts
+
+
+def make_agent_verdicts(suite: Suite, blocks: dict, tables: dict) -> list[dict[str, Any]]:
+    """Per task, okbc.make_agent (its one setting) against the best other ranked method and
+    against every defaults row (what a user gets from each method untuned): the pair verdicts
+    of :func:`pair_verdicts`, Holm over every pair of every task in each block. Its goal: better
+    than every defaults row on every task, and first or tied with the best on
+    :data:`GOAL_TASKS`, in both blocks."""
+    pairs, kinds = [], []
+    for task in suite.tasks:
+        rows = tables[task.key]["ranked"]
+        ours = next((r for r in rows if r["method"] == MAKE_AGENT.key), None)
+        if ours is None:
+            continue
+        pairs.append((task, ours, next(r for r in rows if r is not ours)))
+        kinds.append("best other")
+        for d in tables[task.key]["defaults"]:
+            pairs.append((task, ours, d))
+            kinds.append("defaults")
+    if not pairs:
+        return []
+    per_block = {block: pair_verdicts(pairs, results) for block, results in blocks.items()}
+    summaries = []
+    for key in dict.fromkeys(task.key for task, _, _ in pairs):
+        mine = [i for i, (t, _, _) in enumerate(pairs) if t.key == key]
+        task = pairs[mine[0]][0]
+        ours = pairs[mine[0]][1]
+        summary: dict[str, Any] = {
+            "task": task.key,
+            "rank": ours["rank"],
+            "goal_task": task.key in GOAL_TASKS,
+        }
+        for block, verdicts in per_block.items():
+            comparisons = [
+                {"rival": pairs[i][2]["method"], "kind": kinds[i], **verdicts[i]} for i in mine
+            ]
+            best, defaults = comparisons[0], comparisons[1:]
+            summary[block] = {
+                "vs_best_other": best,
+                "first_or_tied": best["verdict"] != "worse",
+                "vs_defaults": defaults,
+                "defaults_beaten": sum(d["verdict"] in BETTER for d in defaults),
+            }
+        summaries.append(summary)
+    return summaries
 
 
 def pair_verdicts(pairs: list, results: dict) -> list[dict[str, Any]]:

@@ -699,3 +699,33 @@ def test_make_agent_is_tested_against_the_best_other_and_every_defaults_row():
         "tied with the best on 2 of 2 of the goal's tasks." in text
     )
     assert "1 of 2 (not: Fourier)" in text and "2 of 2 |" in text
+
+
+def test_each_suite_times_its_own_invocations_of_a_shared_folder():
+    """Suites share a folder (and its units): a report's wall time is its own suite's, the
+    others named, not added (before, the any-task suite's hours read as the benchmark's)."""
+    invocations = [
+        {"started": "a", "revision": "r", "seconds": 600.0},  # before suites were named
+        {"started": "b", "revision": "r", "seconds": 3000.0, "suite": "any-task"},
+        {"started": "c", "revision": "r", "seconds": 120.0, "suite": "full"},
+        {"started": "d", "revision": "r", "seconds": None, "suite": "full"},
+        {"started": "e", "revision": "r", "seconds": 60.0, "suite": "full"},
+    ]
+    text = bench.report._wall_time_text(invocations, "full")
+    assert text.startswith("Wall time: 3.0 minutes over 3 invocations (2.0, 1.0)")
+    assert "1 killed before recording its time" in text
+    assert "the folder's 2 other invocations" in text
+    assert bench.report._wall_time_text(invocations, "any-task").startswith(
+        "Wall time: 50.0 minutes; the folder's 4 other invocations"
+    )
+
+
+def test_an_invocation_names_its_suite_and_a_crafted_suite_is_refused(tiny, tmp_path):
+    _, out = tiny
+    invocations = json.loads((out / "runs" / "invocations.json").read_text())
+    assert {i["suite"] for i in invocations} == {TINY.name}
+    (tmp_path / "invocations.json").write_text(
+        json.dumps([{"started": "a", "revision": "r", "seconds": 1.0, "suite": 3}])
+    )
+    with pytest.raises(ValueError, match="optionally suite"):
+        bench.run.read_invocations(tmp_path)

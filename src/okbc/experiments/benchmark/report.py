@@ -68,9 +68,13 @@ def _learning_text(suite: Suite, learning_seconds: dict[str, dict[str, float]]) 
     )
 
 
-def _wall_time_text(invocations: list[dict]) -> str:
-    """The wall time of every invocation that ran on the results folder (each resumes the units
-    the earlier ones finished), this one included."""
+def _wall_time_text(invocations: list[dict], suite: str) -> str:
+    """The wall time of every invocation of ``suite`` (a protocol's name) that ran on the
+    results folder (each resumes the units the earlier ones finished), this one included; the
+    folder's other invocations (other suites', which may have run units this one shares, or
+    from before invocations named their suite) are counted and named, not timed."""
+    others = len([i for i in invocations if i.get("suite") != suite])
+    invocations = [i for i in invocations if i.get("suite") == suite]
     timed = [i["seconds"] for i in invocations if i["seconds"] is not None]
     text = f"Wall time: {sum(timed) / 60:,.1f} minutes" + (
         f" over {len(invocations)} invocations (" + ", ".join(f"{s / 60:,.1f}" for s in timed) + ")"
@@ -80,6 +84,11 @@ def _wall_time_text(invocations: list[dict]) -> str:
     untimed = len(invocations) - len(timed)
     if untimed:
         text += f", and {untimed} killed before recording its time (not counted)"
+    if others:
+        text += (
+            f"; the folder's {others} other invocations (of other suites, whose units this one "
+            "may share, or from before invocations named their suite) are not timed here"
+        )
     return text + "."
 
 
@@ -592,7 +601,7 @@ def write_report(
         f"Written by `okbc benchmark{' --full' if protocol == FULL else ''}` on "
         f"{datetime.now(UTC):%Y-%m-%d %H:%M} UTC: okbc {okbc.__version__}, revision "
         f"`{source_revision()}`, Python {platform.python_version()}, {os.cpu_count()} cores. "
-        f"{spent} {_wall_time_text(invocations)} "
+        f"{spent} {_wall_time_text(invocations, protocol.name)} "
         "Machine-readable: `BENCHMARK.json`.\n",
         *short,
         "## Protocol\n",

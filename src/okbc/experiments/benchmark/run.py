@@ -80,6 +80,7 @@ def benchmark(
             "started": f"{datetime.now(UTC):%Y-%m-%dT%H:%M:%SZ}",
             "revision": source_revision(),
             "seconds": None,  # until it ends: a killed invocation's stays None
+            "suite": suite.protocol.name,  # suites share a folder: each report times its own
         }]  # fmt: skip
         write_invocations(out, invocations)
         report_dir = report_dir or out
@@ -98,7 +99,7 @@ def benchmark(
     return path
 
 
-INVOCATIONS = "invocations.json"  # each invocation's start, revision and wall time
+INVOCATIONS = "invocations.json"  # each invocation's start, revision, wall time and suite
 
 
 # Spaces after the JSON of invocations.json: room for this invocation's time to replace its
@@ -119,7 +120,8 @@ def write_invocations(out: Path, invocations: list[dict[str, Any]]) -> None:
 
 def read_invocations(out: Path) -> list[dict[str, Any]]:
     """The invocations recorded in ``out`` (none before the first), checked: a list of
-    {"started": text, "revision": text, "seconds": a finite number >= 0 or null}."""
+    {"started": text, "revision": text, "seconds": a finite number >= 0 or null, "suite":
+    text (its protocol's name; absent in records written before it was kept)}."""
     path = out / INVOCATIONS
     if not (path.exists() or path.is_symlink()):
         return []
@@ -130,8 +132,9 @@ def read_invocations(out: Path) -> list[dict[str, Any]]:
         seconds = entry.get("seconds") if isinstance(entry, dict) else None
         if (
             not isinstance(entry, dict)
-            or set(entry) != {"started", "revision", "seconds"}
+            or set(entry) - {"suite"} != {"started", "revision", "seconds"}
             or not all(isinstance(entry[k], str) for k in ("started", "revision"))
+            or not isinstance(entry.get("suite", ""), str)
             or not (
                 seconds is None
                 or (isinstance(seconds, int | float) and not isinstance(seconds, bool)
@@ -140,7 +143,7 @@ def read_invocations(out: Path) -> list[dict[str, Any]]:
         ):  # fmt: skip
             raise ValueError(
                 f"{path}: invocation {i} is {entry!r:.120}; expected started and revision "
-                "(text) and seconds (a finite number >= 0, or null)"
+                "(text), seconds (a finite number >= 0, or null) and optionally suite (text)"
             )
     return entries
 

@@ -31,9 +31,10 @@ import time
 import numba
 import numpy as np
 from numba import types as nbtypes
-from numba.core import cgutils
 from numba.experimental.function_type import _get_jit_address
 from numba.extending import intrinsic
+
+from okbc.agents._kernels import _function_at
 
 CALLS_PER_STEP = 9  # the basis's and the learner's kernels one transition calls
 
@@ -87,21 +88,6 @@ def make_kernels(n_arrays: int):
     return numba.njit(plain), numba.njit(inline="always")(plain)
 
 
-def pointer_maker(function_type):
-    @intrinsic
-    def function_at(typingctx, address):
-        def codegen(context, builder, signature, args):
-            function = cgutils.create_struct_proxy(function_type)(context, builder)
-            function.c_addr = cgutils.voidptr_t(None)
-            function.py_addr = cgutils.voidptr_t(None)
-            function.jit_addr = builder.inttoptr(args[0], cgutils.voidptr_t)
-            return function._getvalue()
-
-        return function_type(nbtypes.int64), codegen
-
-    return function_at
-
-
 def loops(n_arrays: int):
     direct, inlined = make_kernels(n_arrays)
     state = tuple(np.arange(64, dtype=np.float64) for _ in range(n_arrays))
@@ -109,22 +95,20 @@ def loops(n_arrays: int):
     signature = numba.typeof(state), nbtypes.int64, *(numba.typeof(x) for x in (s, phi, active))
     direct.compile(signature)
     function_type = nbtypes.FunctionType(direct.overloads[signature].signature)
-    at = pointer_maker(function_type)
+    at = _function_at(function_type)
     address = _get_jit_address(direct, direct.overloads[signature].signature)
 
-    @numba.njit
-    def loop_inlined(calls, state, s, phi, active):
-        total = 0.0
-        for n in range(calls):
-            total += inlined(state, n, s, phi, active)
-        return total
+    def loop_of(kernel):
+        @numba.njit
+        def loop(calls, state, s, phi, active):
+            total = 0.0
+            for n in range(calls):
+                total += kernel(state, n, s, phi, active)
+            return total
 
-    @numba.njit
-    def loop_direct(calls, state, s, phi, active):
-        total = 0.0
-        for n in range(calls):
-            total += direct(state, n, s, phi, active)
-        return total
+        return loop
+
+    loop_inlined, loop_direct = loop_of(inlined), loop_of(direct)
 
     @numba.njit
     def loop_pointer(calls, address, state, s, phi, active):
@@ -139,7 +123,7 @@ def loops(n_arrays: int):
     raw = numba.njit(namespace["kernel"])
     raw_signature = (nbtypes.int64[::1], nbtypes.int64)
     raw.compile(raw_signature)
-    raw_at = pointer_maker(nbtypes.FunctionType(raw.overloads[raw_signature].signature))
+    raw_at = _function_at(nbtypes.FunctionType(raw.overloads[raw_signature].signature))
     raw_address = _get_jit_address(raw, raw.overloads[raw_signature].signature)
     addresses = np.array([x.ctypes.data for x in (*state, s, phi, active)], dtype=np.int64)
 

@@ -32,24 +32,39 @@ from okbc.validation import check_bool, check_in_range, check_int
 
 
 @njit(cache=True)
-def gaussian(centres, i, s, inverse_two_variance):
+def gaussian(by_dimension, i, s, inverse_two_variance):
+    """Centre i's Gaussian at s, the squared distance summed over the dimensions in order."""
     distance = 0.0
     for d in range(s.shape[0]):
-        diff = s[d] - centres[i, d]
+        diff = s[d] - by_dimension[d, i]
         distance += diff * diff
     return vecmath.exp(-distance * inverse_two_variance)
 
 
 @njit(cache=True)
-def normalizer(state, s):
-    """The sum over centres when normalised, else 1."""
-    centres, constants = state
-    c = constants[0]
-    if not c.normalized:
+def gaussians(by_dimension, s, inverse_two_variance, values):
+    """Every centre's Gaussian at s into ``values``, in passes along the block that vectorise,
+    with the same sums in the same order as :func:`gaussian`'s (so the same bits): the squared
+    distances one dimension at a time, then the exponentials."""
+    for i in range(values.shape[0]):
+        diff = s[0] - by_dimension[0, i]
+        values[i] = diff * diff
+    for d in range(1, s.shape[0]):
+        for i in range(values.shape[0]):
+            diff = s[d] - by_dimension[d, i]
+            values[i] += diff * diff
+    for i in range(values.shape[0]):
+        values[i] = vecmath.exp(-values[i] * inverse_two_variance)
+
+
+@njit(cache=True)
+def normalizer(values, normalized):
+    """The sum over the centres, in order, when normalised (1 if it is 0), else 1."""
+    if not normalized:
         return 1.0
     total = 0.0
-    for i in range(centres.shape[0]):
-        total += gaussian(centres, i, s, c.inverse_two_variance)
+    for i in range(values.shape[0]):
+        total += values[i]
     return total if total > 0.0 else 1.0
 
 
@@ -57,23 +72,28 @@ def normalizer(state, s):
 def features(state, n, s, phi, active):
     """Every feature is active; only action a's block of phi(s, a) is ever written, the rest
     stays 0."""
-    centres, constants = state
+    by_dimension, values, constants = state
     c = constants[0]
-    block = centres.shape[0]
-    total = normalizer(state, s)
+    block = values.shape[0]
+    gaussians(by_dimension, s, c.inverse_two_variance, values)
+    total = normalizer(values, c.normalized)
     list_all(active, n)
-    for i in range(block):
-        value = gaussian(centres, i, s, c.inverse_two_variance) / total
-        for a in range(phi.shape[1]):
-            phi[a * block + i, a] = value
+    for a in range(phi.shape[1]):
+        for i in range(block):
+            phi[a * block + i, a] = values[i] / total
 
 
 @njit(cache=True)
 def refresh(state, j, s, phi, active):
-    centres, constants = state
-    a, i = divmod(j, centres.shape[0])
+    by_dimension, values, constants = state
+    c = constants[0]
+    a, i = divmod(j, values.shape[0])
+    total = 1.0
+    if c.normalized:
+        gaussians(by_dimension, s, c.inverse_two_variance, values)
+        total = normalizer(values, True)
     phi[j] = 0.0
-    phi[j, a] = gaussian(centres, i, s, constants[0].inverse_two_variance) / normalizer(state, s)
+    phi[j, a] = gaussian(by_dimension, i, s, c.inverse_two_variance) / total
 
 
 CONSTANT_FIELDS = np.dtype([("inverse_two_variance", np.float64), ("normalized", np.bool_)])
@@ -135,7 +155,8 @@ class RBF(FixedBasis):
         constants = np.zeros(1, dtype=CONSTANT_FIELDS)
         constants["inverse_two_variance"] = 1.0 / (2.0 * width * width)
         constants["normalized"] = self.normalized
-        self.state = (self.centres, constants)
+        # one row per dimension, for the passes along the block; and the passes' scratch
+        self.state = (np.ascontiguousarray(self.centres.T), np.zeros(len(self.centres)), constants)
         self.n_features = self.centres.shape[0] * self.n_actions
 
     def get_params(self) -> dict[str, Any]:

@@ -149,3 +149,18 @@ def test_an_ablation_is_make_agent_less_one_ingredient():
     assert agents["budget"].basis.get_params()["width"] == 0.05
     with pytest.raises(ValueError, match="ablation must be one of"):
         Experiment(task="pendulum", basis="auto", settings={"ablation": "all"})
+
+
+def test_the_shifted_pendulum_is_the_pendulum_with_every_reward_positive():
+    """A shift, not a scaling: the same transitions as the pendulum's, each reward 17 more,
+    every one above 0 (so Q = 0 is pessimistic everywhere)."""
+    tasks = {t.key: t for t in any_task.TASKS}
+    rewards = {}
+    for key in ("pendulum", "pendulum_plus_17"):
+        env = experiment(tasks[key], any_task.MAKE_AGENT, {}, 1, 0, any_task.ANY_TASK_FULL)
+        env = env.build(0).env
+        env.reset(seed=3)
+        actions = np.random.default_rng(3).integers(0, env.action_space.n, 200)
+        rewards[key] = np.array([env.step(a)[1] for a in actions])
+    assert np.allclose(rewards["pendulum_plus_17"], rewards["pendulum"] + any_task.PENDULUM_SHIFT)
+    assert rewards["pendulum_plus_17"].min() > 0 > rewards["pendulum"].max()

@@ -4,7 +4,8 @@ on the benchmark's tasks and on tasks none of okbc's methods was developed on
 
 **Tasks** (:data:`TASKS`): the benchmark's five; Gymnasium's CartPole-v1 (unbounded velocities,
 +1 a step), MountainCar-v0 with a 5,000-step limit and Acrobot-v1 (its 6-d observation);
-Acrobot (RL-Glue) with rewards times 100 and CartPole-v1 with rewards shifted to +0.5 a step;
+Acrobot (RL-Glue) with rewards times 100 and the pendulum with rewards shifted by +17 a step
+(every reward positive: a shift, not a scaling, since its rewards are not constant);
 okbc's own Puddle World (a return that is not a step count), discrete pendulum (a regulation)
 and Navigation among 6 coordinates, 4 of them drifting noise. Every task is scored by its
 return per episode (higher is better), over all episodes; a diverged run's missing episodes
@@ -53,6 +54,10 @@ from okbc.experiments.statistics import interval_text, iqm, mean_interval
 GOAL = 0.9  # make_agent's normalised score the issue asks for on every task
 RLGLUE_CAP = 10_000  # okbc.envs.RLGLUE_MAX_STEPS, the RL-Glue tasks' step cap
 WORST_PENDULUM_STEP = -(np.pi**2 + 0.1 * MAX_SPEED**2 + 0.001 * max(TORQUES) ** 2)
+# Pendulum's rewards lie in [WORST_PENDULUM_STEP, 0]: shifted past its worst, all are positive, so
+# that Q = 0 is pessimistic everywhere. It has no terminal state, so a shift keeps every policy's
+# ranking (unlike a constant reward per step shifted, which only scales, or changes the task).
+PENDULUM_SHIFT = 17.0
 WORST_PUDDLE_STEP = -1.0 - PUDDLE_COST * 2 * PUDDLE_RADIUS  # in both puddles at their axes
 
 
@@ -81,9 +86,9 @@ TASKS = (
     Task("acrobot_x100", "acrobot", "rlglue", 60, {"reward_scale": 100.0},
          "Acrobot (RL-Glue), rewards times 100", HASHED_TILES, score="return",
          failure_return=-100.0 * RLGLUE_CAP),
-    Task("cartpole_v1_half", "cartpole", "gymnasium", 100, {"reward_shift": -0.5},
-         "CartPole-v1, rewards shifted to +0.5 a step", HASHED_TILES, score="return",
-         failure_return=0.0),
+    Task("pendulum_plus_17", "pendulum", "okbc", 100, {"reward_shift": PENDULUM_SHIFT},
+         f"Pendulum, rewards shifted by +{PENDULUM_SHIFT:g} a step (every one positive)",
+         score="return", failure_return=200 * (WORST_PENDULUM_STEP + PENDULUM_SHIFT)),
     Task("puddle_world", "puddle_world", "okbc", 100, {}, "Puddle World (okbc's)",
          score="return", failure_return=1000 * WORST_PUDDLE_STEP),
     Task("pendulum", "pendulum", "okbc", 100, {}, "Pendulum swing-up, three torques (okbc's)",

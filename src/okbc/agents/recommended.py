@@ -13,7 +13,10 @@ meanwhile):
   the highest return-to-go seen so far wherever nothing has been learned, so an untried action
   looks as good as the best seen, whatever the rewards' sign. Q = 0 is optimistic only where
   rewards are below 0: on Gymnasium's CartPole-v1 (+1 a step) it made the first action tried
-  look worse than the untried one forever (9 steps per episode).
+  look worse than the untried one forever (9 steps per episode). Not invariant to a shift of
+  the rewards where no state is terminal: with gamma = 1 positive rewards make the values grow
+  without bound (the pendulum with every reward 17 higher: mean return, less the shift, -1,432
+  on tuning seeds 7000-7001, against -564 and -672 unshifted).
 * **Nothing in the rewards' units but the prior, which is a return**: linear TD from zero
   weights scales with the rewards at any step size, and the prior scales with the returns, so
   rewards times c > 0 give the same actions and Q times c (tested: a prior fixed in reward

@@ -38,6 +38,7 @@ def settings(**overrides):
         cluster_first=True,
         room=1,
         prior_value=0.0,
+        rmax_prior=False,
     )
     fields = K.COMMON_SETTINGS + SarsaLambda.settings_fields
     return K.make_settings(fields, **{**base, **overrides})

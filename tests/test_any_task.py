@@ -140,7 +140,9 @@ def test_an_ablation_is_make_agent_less_one_ingredient():
             task, m, {}, 1, 0, any_task.ANY_TASK_FULL
         ).build(0)
     full = agents[None]
-    assert agents["optimism"].prior_value == 0.0 and full.prior_value == "max_return"
+    assert agents["optimism"].prior_value == 0.0 and full.prior_value == "max_reward"
+    assert agents["horizon"].prior_value == "max_return" and agents["horizon"].gamma == 1.0
+    assert full.gamma == agents["optimism"].gamma == 1 - 1 / 500
     assert agents["normalised_step"].alpha_bound and not full.alpha_bound
     assert agents["greedy"].epsilon == 0.1 and full.epsilon == 0.0
     table = gym.make("okbc/CartPole-v1").unwrapped.state_bounds

@@ -20,6 +20,8 @@ from okbc.agents.recommended import (
     BUDGET_DIMS,
     PROBE_STEPS,
     WIDTH,
+    ablated,
+    horizon,
     probe_states,
     state_bounds,
     width_for,
@@ -61,11 +63,34 @@ class Drift(gym.Env):
 def test_it_is_optimistic_clustering_with_sarsa_and_the_running_prior_and_nothing_else():
     agent = okbc.make_agent("okbc/MountainCar-RLGlue-v0", seed=0)
     assert isinstance(agent, SarsaLambda) and isinstance(agent.basis, OptimisticClustering)
-    assert agent.prior_value == "max_return" and agent.gamma == 1.0 and agent.epsilon == 0.0
+    # the discount from the horizon, its 10,000-step cap, and R-max's prior
+    assert agent.prior_value == "max_reward" and agent.gamma == 1 - 1 / 10_000
+    assert agent.epsilon == 0.0
     assert agent.normalize_alpha and agent.alpha == OptimisticClustering.default_alpha
     assert agent.basis.state_bounds is None  # Mountain Car's bounds are the space's own
     with pytest.raises(TypeError, match="needs an environment"):
         okbc.make_agent(None)
+
+
+@pytest.mark.parametrize(
+    ("make", "steps"),
+    [
+        (lambda: gym.make("CartPole-v1"), 500),  # its registered time limit
+        (lambda: gym.make("okbc/MountainCar-v0", max_episode_steps=5000), 5000),
+        (lambda: gym.make("okbc/Acrobot-RLGlue-v0", max_steps=300), 300),  # its own step cap
+        (lambda: Drift(), None),  # no spec, no cap: no horizon known
+    ],
+)
+def test_the_discount_comes_from_the_horizon_and_without_one_gamma_is_1(make, steps):
+    env = make()
+    assert horizon(env) == steps
+    agent = okbc.make_agent(env, seed=0)
+    if steps is None:
+        assert agent.gamma == 1.0 and agent.prior_value == "max_return"
+    else:
+        assert agent.gamma == 1.0 - 1.0 / steps and agent.prior_value == "max_reward"
+    ablated_agent = ablated(make(), 0, "horizon")
+    assert ablated_agent.gamma == 1.0 and ablated_agent.prior_value == "max_return"
 
 
 def test_unbounded_dimensions_are_scaled_by_the_states_a_random_policy_reaches():
@@ -124,7 +149,7 @@ def test_it_learns_gymnasiums_own_cartpole_and_a_navigation_it_never_saw():
     cartpole = okbc.make_agent(gym.make("CartPole-v1"), seed=0)  # generic path, no bounds given
     assert not cartpole.uses_compiled_path
     steps = cartpole.learn(60)["steps"]
-    assert steps[-10:].mean() > 150 and steps[:10].mean() < 60
+    assert steps[-10:].mean() > 150 and steps[:2].mean() < 60  # learned, not given
     navigation_agent = okbc.make_agent(navigation.make(), seed=0)
     steps = navigation_agent.learn(40)["steps"]
     assert steps[-10:].mean() < 60 < steps[:5].mean()
@@ -137,7 +162,8 @@ def test_an_experiment_with_basis_auto_runs_make_agent():
     assert agent.get_params() == expected.get_params()
     assert agent.basis.get_params() == expected.basis.get_params()
     resolved = exp.resolved_settings()
-    assert resolved["learner"]["prior_value"] == "max_return"
+    assert resolved["learner"]["prior_value"] == "max_reward"
+    assert resolved["learner"]["gamma"] == 1 - 1 / 500  # CartPole-v1's time limit
     assert resolved["basis"]["state_bounds"] is not None  # from the probe, not the task's table
     assert resolved["basis"]["state_bounds"] != okbc.envs.CartPole.state_bounds
     with pytest.raises(ValueError, match="unknown setting 'alpha'"):

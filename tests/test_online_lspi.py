@@ -34,6 +34,7 @@ def settings(
         cluster_first=True,
         room=1,
         prior_value=0.0,
+        rmax_prior=False,
     )
 
 

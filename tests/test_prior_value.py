@@ -1,6 +1,7 @@
-"""The learners' prior value: Q = prior_value + phi^T w, a fixed number or the highest
-return-to-go seen ("max_return"), on both paths; and the invariance it buys to the rewards'
-scale."""
+"""The learners' prior value: Q = prior_value + phi^T w, a fixed number, the highest
+return-to-go seen ("max_return", gamma = 1) or R-max's bound from the highest reward seen
+("max_reward", gamma < 1), on both paths; and the invariance they buy to the rewards' scale
+and, with a discount, to a shift of the rewards where no state is terminal."""
 
 from __future__ import annotations
 
@@ -96,12 +97,48 @@ def test_the_running_prior_is_the_highest_return_to_go_seen_after_each_episode(l
 
 
 @pytest.mark.parametrize("learner", LEARNERS)
+def test_the_rmax_prior_is_the_highest_reward_seen_over_one_minus_gamma(learner):
+    env = Rewards(puddles())
+    agent = learner(env, OptimisticClustering(), gamma=0.99, prior_value="max_reward", seed=2)
+    priors = []
+    agent.learn(6, callback=lambda record, a: priors.append(a.current_prior))
+    best = np.maximum.accumulate([max(0.0, max(e) / (1.0 - 0.99)) for e in env.episodes])
+    np.testing.assert_array_equal(priors, best)
+    assert priors[-1] > 0  # it rose: rewards above 0
+
+
+def test_with_a_discount_a_shift_where_no_state_is_terminal_changes_little():
+    """The pendulum never terminates. Shifted by c with every reward above 0, R-max's prior is
+    (r_max + c) / (1 - gamma), so every learned reward r + c - (1 - gamma) prior is r - r_max,
+    whatever c: two shifts learn the same, up to rounding. With gamma = 1 and the highest
+    return-to-go (make_agent's earlier design) the values of positive rewards grow without
+    bound: shifted, it keeps the first action it tries and swings far less well."""
+    episodes = 3
+    returns = {}
+    for prior, gamma, shifts in (
+        ("max_reward", 0.995, (17.0, 34.0)),
+        ("max_return", 1.0, (0.0, 17.0)),
+    ):
+        for c in shifts:  # the pendulum's rewards are above -16.3: shifted, all positive
+            env = gym.make("okbc/Pendulum-v0", reward_shift=c)
+            agent = SarsaLambda(env, OptimisticClustering(), gamma=gamma, prior_value=prior, seed=3)
+            returns[prior, c] = agent.learn(episodes)["return"] - 200 * c
+    np.testing.assert_allclose(returns["max_reward", 17.0], returns["max_reward", 34.0], rtol=1e-6)
+    assert (returns["max_return", 17.0] < 1.3 * returns["max_return", 0.0]).all()
+
+
+@pytest.mark.parametrize("learner", LEARNERS)
 @pytest.mark.parametrize("task", ["okbc/PuddleWorld-v0", "okbc/Pendulum-v0", "okbc/Navigation-v0"])
-def test_both_paths_give_identical_numbers_with_a_running_prior_and_shifted_rewards(learner, task):
+@pytest.mark.parametrize(("prior", "gamma"), [("max_return", 1.0), ("max_reward", 0.99)])
+def test_both_paths_give_identical_numbers_with_a_running_prior_and_shifted_rewards(
+    learner, task, prior, gamma
+):
     runs = {}
     for path in ("compiled", "generic"):
         env = gym.make(task, max_episode_steps=150, reward_scale=0.5, reward_shift=1.5)
-        agent = learner(env, OptimisticClustering(), prior_value="max_return", seed=5, path=path)
+        agent = learner(
+            env, OptimisticClustering(), gamma=gamma, prior_value=prior, seed=5, path=path
+        )
         runs[path] = agent.learn(4), agent
     (compiled, a), (generic, b) = runs["compiled"], runs["generic"]
     for key in RECORD_KEYS:
@@ -163,7 +200,8 @@ def test_on_cartpole_v1_q_zero_learns_nothing_and_the_running_prior_learns_it():
     ("value", "gamma", "message"),
     [
         ("max_return", 0.99, r"prior_value='max_return' takes gamma=1"),
-        ("largest", 1.0, r"prior_value must be a number or 'max_return', got 'largest'"),
+        ("max_reward", 1.0, r"prior_value='max_reward' takes gamma < 1"),
+        ("largest", 1.0, r"must be a number, 'max_return' or 'max_reward', got 'largest'"),
         (float("nan"), 1.0, "prior_value"),
         (float("inf"), 1.0, "prior_value"),
     ],
@@ -173,10 +211,12 @@ def test_bad_priors_are_refused(value, gamma, message):
         SarsaLambda(puddles(), Fourier(), gamma=gamma, prior_value=value)
 
 
-def test_the_running_prior_is_saved_and_learning_goes_on_as_if_never_saved(tmp_path):
-    straight = SarsaLambda(puddles(), OptimisticClustering(), prior_value="max_return", seed=3)
+@pytest.mark.parametrize(("prior", "gamma"), [("max_return", 1.0), ("max_reward", 0.99)])
+def test_the_running_prior_is_saved_and_learning_goes_on_as_if_never_saved(tmp_path, prior, gamma):
+    kwargs = {"prior_value": prior, "gamma": gamma, "seed": 3}
+    straight = SarsaLambda(puddles(), OptimisticClustering(), **kwargs)
     straight.learn(6)
-    halves = SarsaLambda(puddles(), OptimisticClustering(), prior_value="max_return", seed=3)
+    halves = SarsaLambda(puddles(), OptimisticClustering(), **kwargs)
     halves.learn(3)
     path = halves.save(tmp_path / "agent")
     loaded = load(path, env=halves.env)

@@ -43,7 +43,7 @@ def test_the_make_agent_examples_run(tmp_path, monkeypatch):
     for path in (README, DOCS / "getting-started.md"):
         agent = run_example(path, tmp_path, monkeypatch, index=0)["agent"]
         assert isinstance(agent, SarsaLambda) and agent.episodes_done == 100
-        assert agent.prior_value == "max_return"
+        assert agent.prior_value == "max_reward" and agent.gamma == 1 - 1 / 500  # CartPole-v1
 
 
 def test_getting_started_example_runs(tmp_path, monkeypatch):

@@ -30,6 +30,7 @@ def settings(alpha, gamma, lam, normalize_alpha=False):
         cluster_first=True,
         room=1,
         prior_value=0.0,
+        rmax_prior=False,
     )
 
 

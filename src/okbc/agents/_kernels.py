@@ -71,6 +71,7 @@ COMMON_SETTINGS = (
     ("cluster_first", np.bool_),  # Algorithm 1's order: adapt the basis, then the update
     ("room", np.int64),  # the basis's room: rows one transition may create
     ("prior_value", np.float64),  # Q where no feature has learned: LinearAgent's prior_value
+    ("rmax_prior", np.bool_),  # raise prior_value to reward / (1 - gamma) at every step
 )
 
 # Every task's compiled functions (okbc.envs._base): step(state, action) -> (state, reward,
@@ -573,8 +574,12 @@ def learned_reward(reward, terminated, settings):
     r + gamma Q(s') - Q(s) is (r - (1 - gamma) prior_value) + gamma phi'^T w - phi^T w, and at
     a terminal state (no Q(s')) r - prior_value - phi^T w. So zero weights say Q = prior_value
     wherever nothing was learned, for every basis and learner; prior_value = 0 learns from the
-    reward itself, bit for bit."""
+    reward itself, bit for bit. With ``rmax_prior`` the prior first rises to R-max's bound of
+    this reward, r / (1 - gamma) (the value of receiving it at every step), in ``settings``
+    itself: the agent reads it back after the episode."""
     p = settings[0]
+    if p.rmax_prior:
+        p.prior_value = max(p.prior_value, reward / (1.0 - p.gamma))
     if terminated:
         return reward - p.prior_value
     return reward - (1.0 - p.gamma) * p.prior_value

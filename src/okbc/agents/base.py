@@ -91,20 +91,30 @@ def resolve_normalize_alpha(normalize_alpha: bool | None, basis: Basis) -> bool:
     return check_bool("normalize_alpha", normalize_alpha)
 
 
-RUNNING_PRIOR = "max_return"
+RUNNING_PRIOR = "max_return"  # the highest return-to-go seen (gamma = 1)
+RMAX_PRIOR = "max_reward"  # R-max's bound from the highest reward seen (gamma < 1)
+RUNNING_PRIORS = (RUNNING_PRIOR, RMAX_PRIOR)
 
 
 def resolve_prior_value(prior_value: float | str, gamma: float) -> float | str:
-    """A finite prior value, or ``"max_return"`` (with gamma = 1 only)."""
-    if prior_value == RUNNING_PRIOR:
-        if gamma != 1.0:
-            raise ValueError(
-                f"prior_value='max_return' takes gamma=1 (the undiscounted return-to-go is its "
-                f"bound), got gamma={gamma!r}; give a number instead"
-            )
-        return RUNNING_PRIOR
+    """A finite prior value, ``"max_return"`` (with gamma = 1 only) or ``"max_reward"``
+    (gamma < 1 only)."""
+    if prior_value == RUNNING_PRIOR and gamma != 1.0:
+        raise ValueError(
+            f"prior_value='max_return' takes gamma=1 (the undiscounted return-to-go is its "
+            f"bound), got gamma={gamma!r}; give 'max_reward' or a number instead"
+        )
+    if prior_value == RMAX_PRIOR and gamma == 1.0:
+        raise ValueError(
+            "prior_value='max_reward' takes gamma < 1 (its bound is the highest reward / "
+            "(1 - gamma)), got gamma=1.0; give 'max_return' or a number instead"
+        )
+    if prior_value in RUNNING_PRIORS:
+        return prior_value
     if isinstance(prior_value, str):
-        raise ValueError(f"prior_value must be a number or 'max_return', got {prior_value!r}")
+        raise ValueError(
+            f"prior_value must be a number, 'max_return' or 'max_reward', got {prior_value!r}"
+        )
     return check_in_range(
         "prior_value", prior_value, -np.inf, np.inf, low_open=True, high_open=True
     )
@@ -133,7 +143,7 @@ class LinearAgent:
         Seeds the environment's first reset and the agent's own generator.
     path : {"auto", "compiled", "generic"}, default "auto"
         ``"auto"`` compiles whenever the environment allows it.
-    prior_value : float or "max_return", default 0.0 (a learner that takes it)
+    prior_value : float, "max_return" or "max_reward", default 0.0 (a learner that takes it)
         Q where nothing has been learned: Q(s, a) = prior_value + phi(s, a)^T w, so zero
         weights mean the prior (the learner learns Q - prior_value, :func:`okbc.agents.
         _kernels.learned_reward`; greedy actions are the same for any prior over the same
@@ -141,7 +151,12 @@ class LinearAgent:
         the highest return-to-go of any state of any episode so far, 0 before one is above 0
         (so with rewards below 0, as Q = 0 always was), raised after every episode, and with
         rewards scaled by c > 0 it scales by c. Needs gamma = 1 (the undiscounted
-        return-to-go is the bound).
+        return-to-go is the bound). ``"max_reward"`` (gamma < 1) is R-max's bound instead: the
+        value of the highest reward seen so far received at every step, r_max / (1 - gamma),
+        or 0 while that is below 0 (a terminal state's value), raised at every step (so from
+        the first one); with the rewards shifted by c it shifts by c / (1 - gamma) once
+        r_max + c > 0, which leaves the learned rewards r - (1 - gamma) prior_value as they
+        were, less the highest reward so far.
     """
 
     name: ClassVar[str]
@@ -166,7 +181,7 @@ class LinearAgent:
         self.gamma = check_in_range("gamma", gamma, 0.0, 1.0)
         self.prior_value = resolve_prior_value(prior_value, self.gamma)
         # The prior the next episode learns with (saved with the agent).
-        self.current_prior = 0.0 if prior_value == RUNNING_PRIOR else self.prior_value
+        self.current_prior = 0.0 if prior_value in RUNNING_PRIORS else self.prior_value
         self.path = check_choice("path", path, PATHS)
         if seed is not None:
             check_int("seed", seed, 0)
@@ -277,6 +292,7 @@ class LinearAgent:
             cluster_first=b.update_order == "cluster_first",
             room=b.room,
             prior_value=self.current_prior,
+            rmax_prior=self.prior_value == RMAX_PRIOR,
             **self.learner_settings(),
         )
 
@@ -384,6 +400,8 @@ class LinearAgent:
                 if best_to_go > self.current_prior:
                     self.current_prior = float(best_to_go)
                     settings = self.settings
+            elif self.prior_value == RMAX_PRIOR:  # raised by the kernels at every step
+                self.current_prior = float(settings[0]["prior_value"])
             self.episodes_done += 1
             bar.set_postfix(steps=row["steps"], features=row["basis_size"], refresh=False)
             bar.update(1 if steps_left is None else row["steps"])

@@ -3,20 +3,26 @@
     agent = okbc.make_agent(gymnasium.make("CartPole-v1"), seed=0)
     agent.learn(episodes=100)
 
-It is optimistic state clustering (:class:`~okbc.bases.OptimisticClustering`) with SARSA(lambda),
-gamma = 1, and nothing chosen per task. Each ingredient is a principle meant to hold on any task
-with a Box observation and Discrete actions (the evidence will be ``docs/results/ANY_TASK.md``,
-``okbc benchmark --suite any-task --full``, not generated yet; the development runs below
-meanwhile):
+It is optimistic state clustering (:class:`~okbc.bases.OptimisticClustering`) with SARSA(lambda)
+and nothing chosen per task. Each ingredient is a principle meant to hold on any task with a Box
+observation and Discrete actions (the evidence will be ``docs/results/ANY_TASK.md``, ``okbc
+benchmark --suite any-task --full``, not generated yet; the development runs below meanwhile):
 
-* **Optimism relative to the returns seen**, not to Q = 0 (``prior_value="max_return"``): Q is
-  the highest return-to-go seen so far wherever nothing has been learned, so an untried action
-  looks as good as the best seen, whatever the rewards' sign. Q = 0 is optimistic only where
-  rewards are below 0: on Gymnasium's CartPole-v1 (+1 a step) it made the first action tried
-  look worse than the untried one forever (9 steps per episode). Not invariant to a shift of
-  the rewards where no state is terminal: with gamma = 1 positive rewards make the values grow
-  without bound (the pendulum with every reward 17 higher: mean return, less the shift, -1,432
-  on tuning seeds 7000-7001, against -564 and -672 unshifted).
+* **A discount from the horizon**: gamma = 1 - 1/H where H is the most steps an episode lasts
+  (the env's time limit, else its own step cap; gamma = 1 where neither is known). With gamma = 1
+  and no terminal state the values of positive rewards grow without bound, so a shift of the
+  rewards changed what it learned (the pendulum with every reward 17 higher: mean return, less
+  the shift, -1,297 on tuning seeds 7000-7001, against -623 unshifted); 1/H is the least
+  discount that keeps every value within H rewards.
+* **Optimism at R-max's bound**, not at Q = 0 (``prior_value="max_reward"``): Q is the value of
+  the highest reward seen so far received at every step, r_max / (1 - gamma) = H r_max, or 0
+  while that is below 0 (a terminal state's value), wherever nothing has been learned; it rises
+  at every step. Q = 0 is optimistic only where rewards are below 0: on Gymnasium's CartPole-v1
+  (+1 a step) it made the first action tried look worse than the untried one forever (9 steps
+  per episode). A shift by c with r_max + c > 0 shifts the prior by c / (1 - gamma) and leaves
+  every learned reward, r - r_max, as it was (tested on the pendulum: rewards +17 and +34 learn
+  the same up to rounding). Without a horizon (gamma = 1) the prior is the highest
+  return-to-go seen instead (``"max_return"``), as in the earlier design.
 * **Nothing in the rewards' units but the prior, which is a return**: linear TD from zero
   weights scales with the rewards at any step size, and the prior scales with the returns, so
   rewards times c > 0 give the same actions and Q times c (tested: a prior fixed in reward
@@ -36,13 +42,19 @@ meanwhile):
   (1 / WIDTH)^BUDGET_DIMS, so the centres needed to cover the unit cube stop growing
   exponentially with the dimension.
 
-Developed with about 90 runs of it on seeds 7000-7001 of the any-task suite's tasks (disjoint
-from every seed a report draws). Two findings shaped it: the same width budget from 2
-dimensions on (0.22 in 4-d) lost Acrobot (RL-Glue: 10,000 steps an episode) and Cart-Pole (9
-steps), so 4-d tasks keep 0.05; and in a 6-d cube whose whole volume is reachable no method
-learned (make_agent, Fourier and tile coding all at the 1,000-step limit), so okbc's 6-d task
-has 2 coordinates to move among 4 that drift. What is left open: the optimism explores every
-cell it can reach, which in a task of many relevant dimensions is more than any episode budget.
+Developed with about 150 runs of it on seeds 7000-7001 of the any-task suite's tasks (disjoint
+from every seed a report draws). The discount and R-max's prior replaced gamma = 1 with the
+highest return-to-go after the shifted pendulum: on 2 runs of each of the suite's 13 tasks the
+new design's mean return was higher on 8 (the shifted pendulum 2,924 against 2,103, the pendulum
+-461 against -623, CartPole-v1 438 against 383, MountainCar-v0 with 5,000 steps -139 against
+-160) and lower on 5 (Acrobot-v1 -183 against -161, Cart-Pole +1 664 against 724, three by less
+than 4), the lower ones each within their two runs' spread. Two earlier findings shaped it: the
+same width budget from 2 dimensions on (0.22 in 4-d) lost Acrobot (RL-Glue: 10,000 steps an
+episode) and Cart-Pole (9 steps), so 4-d tasks keep 0.05; and in a 6-d cube whose whole volume
+is reachable no method learned (make_agent, Fourier and tile coding all at the 1,000-step
+limit), so okbc's 6-d task has 2 coordinates to move among 4 that drift. What is left open: the
+optimism explores every cell it can reach, which in a task of many relevant dimensions is more
+than any episode budget.
 """
 
 from __future__ import annotations
@@ -50,7 +62,14 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from okbc.agents.base import RUNNING_PRIOR, SAMPLED_STEPS, check_spaces, random_states, resolve_env
+from okbc.agents.base import (
+    RMAX_PRIOR,
+    RUNNING_PRIOR,
+    SAMPLED_STEPS,
+    check_spaces,
+    random_states,
+    resolve_env,
+)
 from okbc.agents.sarsa_lambda import SarsaLambda
 from okbc.bases.optimistic_clustering import OptimisticClustering
 
@@ -66,7 +85,9 @@ BUDGET_DIMS = 4
 # What the any-task report's ablation removes, one ingredient each (not settings of the agent:
 # make_agent has none).
 ABLATIONS = {
-    "optimism": "Q = 0 where nothing was learned (prior_value 0), not the highest return-to-go",
+    "optimism": "Q = 0 where nothing was learned (prior_value 0), not R-max's bound",
+    "horizon": "γ = 1 and the highest return-to-go seen as the prior, not a discount from the "
+    "horizon",
     "normalised_step": "Dabney & Barto's bound on α (from 1) instead of α÷φᵀφ",
     "greedy": "epsilon-greedy with epsilon = 0.1 instead of greedy",
     "units": "the task's own table of state bounds (okbc.envs' state_bounds), not the probe's",
@@ -105,10 +126,25 @@ def ablated(env: gym.Env | str, seed: int | None = None, without: str | None = N
     bounds = table if table is not None else state_bounds(env, seed)  # no probe it would drop
     width = WIDTH if without == "budget" else width_for(space.shape[0])
     basis = OptimisticClustering(width=width, state_bounds=bounds)
-    prior = 0.0 if without == "optimism" else RUNNING_PRIOR
+    steps = None if without == "horizon" else horizon(env)
+    gamma = 1.0 if steps is None else 1.0 - 1.0 / steps
+    prior = 0.0 if without == "optimism" else RUNNING_PRIOR if gamma == 1.0 else RMAX_PRIOR
     step = {"alpha_bound": True} if without == "normalised_step" else {}
     epsilon = 0.1 if without == "greedy" else 0.0
-    return SarsaLambda(env, basis, prior_value=prior, epsilon=epsilon, seed=seed, **step)
+    return SarsaLambda(
+        env, basis, gamma=gamma, prior_value=prior, epsilon=epsilon, seed=seed, **step
+    )
+
+
+def horizon(env: gym.Env) -> int | None:
+    """The most steps an episode of ``env`` lasts: its time limit (the spec's), else its own
+    step cap (okbc's RL-Glue tasks' ``max_steps``), else None (no bound known)."""
+    limit = env.spec.max_episode_steps if env.spec is not None else None
+    if limit is None:
+        limit = getattr(env.unwrapped, "max_steps", None)
+    if isinstance(limit, int) and not isinstance(limit, bool) and limit >= 1:
+        return limit
+    return None
 
 
 def width_for(n_dims: int) -> float:

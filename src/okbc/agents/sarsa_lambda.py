@@ -167,9 +167,10 @@ class SarsaLambda(LinearAgent):
     alpha_bound : bool, default False
         Adapt alpha by Dabney & Barto's bound (module docstring), starting from ``alpha``
         (``None``: 1.0, theirs); not with ``normalize_alpha``.
-    prior_value : float or "max_return", default 0.0
+    prior_value : float, "max_return" or "max_reward", default 0.0
         Q where nothing has been learned (:class:`~okbc.agents.base.LinearAgent`):
-        ``"max_return"`` is optimism relative to the highest return-to-go seen so far.
+        ``"max_return"`` (gamma = 1) the highest return-to-go seen so far, ``"max_reward"``
+        (gamma < 1) R-max's bound, the highest reward seen / (1 - gamma).
     """
 
     name = "sarsa_lambda"

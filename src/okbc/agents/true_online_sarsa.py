@@ -119,9 +119,10 @@ class TrueOnlineSarsaLambda(LinearAgent):
         Step alpha_t = alpha / phi(s, a)^T phi(s, a) instead of alpha (normalised LMS), in the
         trace's correction as in the weights; ``None`` takes the basis's
         ``default_normalize_alpha`` (True for StateClustering only).
-    prior_value : float or "max_return", default 0.0
+    prior_value : float, "max_return" or "max_reward", default 0.0
         Q where nothing has been learned (:class:`~okbc.agents.base.LinearAgent`):
-        ``"max_return"`` is optimism relative to the highest return-to-go seen so far.
+        ``"max_return"`` (gamma = 1) the highest return-to-go seen so far, ``"max_reward"``
+        (gamma < 1) R-max's bound, the highest reward seen / (1 - gamma).
     """
 
     name = "true_online_sarsa_lambda"

@@ -485,7 +485,7 @@ DEVELOPMENT = (
     "(its default, used by every online LSPI row) from about 400 runs with kernel clustering "
     "and 40 with the other online bases on Mountain Car (RL-Glue), on agent seeds 0-15 and "
     "7000-7006, against the grid's runs per method, and okbc.make_agent's ingredients from "
-    "about 90 runs of it (and 50 of references, to see that okbc's own tasks are learnable) "
+    "about 150 runs of it (and 50 of references, to see that okbc's own tasks are learnable) "
     "on seeds 7000-7001 of the any-task suite's tasks; the verdicts here count only the "
     "grid's runs"
 )
@@ -497,7 +497,7 @@ DEVELOPED = {
     "adaptive_tiles": "its grid: 54 runs",
     "local_gaussians": "its grid: 24 runs",
     "kc_lspi": "LSPI's relearning: about 400 runs",
-    "make_agent": "its design: about 90 runs of it and 50 of references on seeds 7000-7001",
+    "make_agent": "its design: about 150 runs of it and 50 of references on seeds 7000-7001",
 }
 
 

@@ -164,10 +164,13 @@ def step(basis, s, a, delta, w):
 @pytest.mark.parametrize(("rule", "criterion"), [("whiteson", "value"), ("whiteson", "policy"),
                                                ("blocks", "value")])  # fmt: skip
 @pytest.mark.parametrize("dims", [1, 3])
-def test_splits_follow_the_published_rule(dims, rule, criterion):
+@pytest.mark.parametrize("moved", ["every tile", "one tile"])
+def test_splits_follow_the_published_rule(dims, rule, criterion, moved):
     """States drawn at random, TD errors that depend on some coordinates (so halves differ)
-    plus noise, and weights that learning moves elsewhere: every split, its tile, dimension
-    and the weights it gives the halves match the plain version."""
+    plus noise, and weights that learning moves elsewhere (every tile's, or one tile's a step,
+    so that most tiles' value ratings are kept from earlier stalls): every split, its tile,
+    dimension and the weights it gives the halves match the plain version, which rates every
+    tile afresh."""
     settings = {"patience": 6, "criterion": criterion, "rule": rule}
     basis = bound(AdaptiveTiles(**settings, max_depth=4, initial_capacity=1), dims, 2)
     published = PublishedBlocks if rule == "blocks" else PublishedATC
@@ -183,6 +186,8 @@ def test_splits_follow_the_published_rule(dims, rule, criterion):
         a = int(rng.integers(2))
         delta = float(np.sin(6 * s[0]) + (s[-1] > 0.7) * a + rng.normal(0, 0.3))
         change = rng.normal(0.0, 0.05, size=(basis.n_tiles, 2))  # small: greedy actions flip
+        if moved == "one tile":
+            change[np.arange(basis.n_tiles) != rng.integers(basis.n_tiles)] = 0.0  # x + 0 is x
         w[: basis.n_features] += change.ravel()
         for row, c in zip(w_ref, change, strict=True):
             row[:] = [x + y for x, y in zip(row, c, strict=True)]

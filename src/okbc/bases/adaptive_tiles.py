@@ -33,7 +33,11 @@ one. A dimension narrower than 2^-``max_depth`` of its range is not split furthe
 tile, along the dimension whose halves' mean errors differ most (summed over actions).
 
 Cost: a step updates one tile's halves (O(dimensions × actions)); a split by the paper's rule
-scans every tile's halves, at most once per ``patience`` updates.
+rates every tile, at most once per ``patience`` updates. The value criterion's rating of a tile
+is kept with the weights it was computed from and computed again only where those or the
+tile's halves have changed since (the same choice, bit for bit): rating every tile's halves at
+every stall made a run's cost grow with the square of its tiles (1,500 steps per second at
+about 100,000 tiles on Mountain Car with patience 10).
 """
 
 from __future__ import annotations
@@ -53,9 +57,13 @@ MAX_DEPTH = 30  # halvings per dimension: 2^-30 of a range is below float32's re
 (
     CONSTANTS, SPLIT_DIM, SPLIT_AT, CHILD, LEAF_FEATURE, N_NODES, LOW, HIGH, LEAF_NODE,
     LOWEST, SINCE, HALF_SUM, HALF_COUNT, HALF_CHANGED, BLOCK_SUM, BLOCK_COUNT,
-) = range(16)  # fmt: skip
+    RATED_WEIGHTS, RATING, RATED_DIM,
+) = range(19)  # fmt: skip
 LEAF = -1  # SPLIT_DIM of a leaf
 NO_ERROR = -1.0  # LOWEST of a tile no update has fallen in (an |δ| is never negative)
+# A tile's value-criterion rating (RATING, RATED_DIM) holds while its weights equal RATED_WEIGHTS
+# (rebuilt, not saved): NaN there, equal to no weight, marks it to be rated again.
+STALE = np.nan
 CRITERIA = ("value", "policy")
 RULES = ("whiteson", "blocks")
 LEARNED = {  # what save() stores, and where it lives in the state
@@ -128,6 +136,11 @@ def clear_statistics(state, t):
 
 
 @njit(cache=True)
+def mark_stale(state, t):
+    state[RATED_WEIGHTS][t, 0] = STALE
+
+
+@njit(cache=True)
 def split(state, t, d, m):
     """Cut tile t at its middle along dimension d: t keeps the lower half, new tile m the upper;
     both start without statistics."""
@@ -148,6 +161,8 @@ def split(state, t, d, m):
     high[t, d] = low[m, d] = middle
     clear_statistics(state, t)
     clear_statistics(state, m)
+    mark_stale(state, t)
+    mark_stale(state, m)
 
 
 @njit(cache=True)
@@ -179,22 +194,49 @@ def greedy(state, t, d, side, w):
 
 
 @njit(cache=True)
-def choose_split(state, m, w):
-    """The (tile, dimension) among the first m tiles whose split the criterion rates highest
-    (a dimension wide enough to halve, both halves seen); (-1, -1) if none rates above 0."""
+def rate_tile(state, t, w):
+    """Tile t's highest rating above 0 and its first dimension of it, (0, -1) if none: where
+    the criterion would split t (a dimension wide enough to halve)."""
     c = state[CONSTANTS][0]
     low, high = state[LOW], state[HIGH]
+    best, chosen = 0.0, -1
+    for d in range(low.shape[1]):
+        if high[t, d] - low[t, d] < 2.0 * c.min_width:
+            continue
+        if c.policy:
+            score = float(state[HALF_CHANGED][t, 2 * d] + state[HALF_CHANGED][t, 2 * d + 1])
+        else:
+            score = abs(greedy(state, t, d, False, w)[1] - greedy(state, t, d, True, w)[1])
+        if score > best:
+            best, chosen = score, d
+    return best, chosen
+
+
+@njit(cache=True)
+def choose_split(state, m, w):
+    """The (tile, dimension) among the first m tiles whose split the criterion rates highest,
+    the first in tile and dimension order among equals; (-1, -1) if none rates above 0. A
+    value rating is computed again only where the tile's weights or halves changed."""
+    c = state[CONSTANTS][0]
+    rated, rating, rated_dim = state[RATED_WEIGHTS], state[RATING], state[RATED_DIM]
+    n_actions = c.n_actions
     best, chosen_t, chosen_d = 0.0, -1, -1
     for t in range(m):
-        for d in range(low.shape[1]):
-            if high[t, d] - low[t, d] < 2.0 * c.min_width:
-                continue
-            if c.policy:
-                score = float(state[HALF_CHANGED][t, 2 * d] + state[HALF_CHANGED][t, 2 * d + 1])
-            else:
-                score = abs(greedy(state, t, d, False, w)[1] - greedy(state, t, d, True, w)[1])
-            if score > best:
-                best, chosen_t, chosen_d = score, t, d
+        if c.policy:
+            score, d = rate_tile(state, t, w)
+        else:
+            fresh = True
+            for a in range(n_actions):
+                if not rated[t, a] == w[t * n_actions + a]:  # NaN: stale
+                    fresh = False
+                    break
+            if not fresh:
+                rating[t], rated_dim[t] = rate_tile(state, t, w)
+                for a in range(n_actions):
+                    rated[t, a] = w[t * n_actions + a]
+            score, d = rating[t], rated_dim[t]
+        if score > best:
+            best, chosen_t, chosen_d = score, t, d
     return chosen_t, chosen_d
 
 
@@ -257,6 +299,7 @@ def discover(state, n, s, a, phi_s, active_s, td_error, w):
     t = active_s[1] // n_actions
     low, high = state[LOW], state[HIGH]
     tile_greedy = greedy(state, t, -1, False, w)[0] if c.policy else 0
+    mark_stale(state, t)
     for d in range(low.shape[1]):
         upper = s[d] >= 0.5 * (low[t, d] + high[t, d])
         k = (2 * d + upper) * n_actions + a
@@ -298,6 +341,18 @@ def grow(state, capacity):
         grow_rows(state[HALF_CHANGED], tiles, 0),
         grow_rows(state[BLOCK_SUM], tiles, 0.0),
         grow_rows(state[BLOCK_COUNT], tiles, 0),
+        grow_rows(state[RATED_WEIGHTS], tiles, STALE),
+        grow_rows(state[RATING], tiles, 0.0),
+        grow_rows(state[RATED_DIM], tiles, -1),
+    )
+
+
+def unrated(tiles: int, n_actions: int) -> tuple[np.ndarray, ...]:
+    """Ratings for ``tiles`` tiles, every one stale."""
+    return (
+        np.full((tiles, n_actions), STALE),
+        np.zeros(tiles),
+        np.full(tiles, -1, dtype=np.int64),
     )
 
 
@@ -409,6 +464,7 @@ class AdaptiveTiles(UnitBasis):
             np.zeros((tiles, 2 * d), dtype=np.int64),
             np.zeros(tiles),
             np.zeros(tiles, dtype=np.int64),
+            *unrated(tiles, a),
         )
         self.state[LEAF_FEATURE][0] = 0
         m = 1
@@ -531,6 +587,7 @@ class AdaptiveTiles(UnitBasis):
         state[LEAF_NODE] = np.zeros(tiles, dtype=np.int64)
         state[LOW][tile], state[HIGH][tile] = node_low[leaves], node_high[leaves]
         state[LEAF_NODE][tile] = leaves
+        state[RATED_WEIGHTS], state[RATING], state[RATED_DIM] = unrated(tiles, self.n_actions)
         self.state = tuple(state)
         self.n_features = int(n_features)
 

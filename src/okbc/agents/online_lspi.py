@@ -115,6 +115,32 @@ def update(arrays, w, scale, phi_s, active_s, a, phi_next, active_next, a_next, 
 
 
 @njit(cache=True)
+def times_sparse(inverse, rows, k, phi, a, n):
+    """inverse[:n, :n] times the vector that is phi[rows[m], a] at rows[m] (m < k) and 0
+    elsewhere. Four rows at a time: four independent sums, each in the order of m (the same
+    bits as one row at a time), where one sum's chain of additions bounds the speed."""
+    product = np.empty(n)
+    i = 0
+    while i + 4 <= n:
+        t0 = t1 = t2 = t3 = 0.0
+        for m in range(k):
+            j = rows[m]
+            x = phi[j, a]
+            t0 += inverse[i, j] * x
+            t1 += inverse[i + 1, j] * x
+            t2 += inverse[i + 2, j] * x
+            t3 += inverse[i + 3, j] * x
+        product[i], product[i + 1], product[i + 2], product[i + 3] = t0, t1, t2, t3
+        i += 4
+    for r in range(i, n):
+        total = 0.0
+        for m in range(k):
+            total += inverse[r, rows[m]] * phi[rows[m], a]
+        product[r] = total
+    return product
+
+
+@njit(cache=True)
 def accumulate(inverse, b, w, phi_s, active_s, a, phi_next, active_next, q_values_next,
                q_is_current, n, reward, terminated, gamma):  # fmt: skip
     """Add one transition to A^-1 (Sherman-Morrison) and b; returns its TD error."""
@@ -131,12 +157,7 @@ def accumulate(inverse, b, w, phi_s, active_s, a, phi_next, active_next, q_value
         if phi_s[j, a] != 0.0:
             u_rows[k] = j
             k += 1
-    inverse_u = np.zeros(n)  # A^-1 u
-    for i in range(n):
-        total = 0.0
-        for m in range(k):
-            total += inverse[i, u_rows[m]] * phi_s[u_rows[m], a]
-        inverse_u[i] = total
+    inverse_u = times_sparse(inverse, u_rows, k, phi_s, a, n)  # A^-1 u
     v_inverse = np.zeros(n)  # v^T A^-1, over the rows where v may be non-zero, ascending
     count_s, count_next = active_s[0], 0 if terminated else active_next[0]
     m_s = m_next = 1

@@ -8,10 +8,14 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
+
+from okbc.experiments import _pool
 
 OKBC = [sys.executable, "-m", "okbc.cli"]
 LONG_RUN = ["run", "--task", "acrobot", "--basis", "kernel_clustering", "--episodes", "300",
@@ -119,3 +123,31 @@ def test_ctrl_c_stops_at_once_with_a_clear_message(tmp_path, start, workers):
     assert "Traceback" not in stderr and "SystemError" not in stderr
     assert took < 5.0, f"took {took:.1f} s to stop"
     assert wait_for(lambda: not any(alive(p) for p in helpers), 5)
+
+
+@pytest.mark.parametrize("attempt", range(3))
+def test_ctrl_c_while_waiting_on_many_futures_leaves_none_locked(attempt):
+    """``wait`` takes each future's lock in turn: waiting on thousands of them with no timeout,
+    the loop spends nearly all its time taking locks, where a KeyboardInterrupt left one taken
+    and the pool's shutdown hung on it. wait_any raises the Ctrl-C only once wait returned."""
+    with ThreadPoolExecutor(1) as executor:
+        gate = threading.Event()
+        futures = [executor.submit(gate.wait) for _ in range(5000)]
+        timer = threading.Timer(0.05 + 0.03 * attempt, os.kill, (os.getpid(), signal.SIGINT))
+        timer.start()
+        try:
+            with pytest.raises(KeyboardInterrupt):
+                deadline = time.monotonic() + 10
+                while time.monotonic() < deadline:
+                    assert not _pool.wait_any(futures, timeout=0.0)
+        finally:
+            timer.cancel()
+            # Left taken by this thread (and released here, or the executor's shutdown hangs).
+            stuck = [f for f in futures if f._condition._is_owned()]
+            for future in stuck:
+                future._condition.release()
+            for future in futures:
+                future.cancel()
+            gate.set()
+    assert not stuck, f"{len(stuck)} futures' locks left taken"
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # put back

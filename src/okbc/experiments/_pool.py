@@ -5,7 +5,8 @@ Workers ask the kernel to kill them when the process that owns them dies (Linux'
 ``okbc run`` or ``okbc sweep`` leaves no process behind to write into the results folder.
 They ignore Ctrl-C, which is the owner's to handle: on any exception, ``KeyboardInterrupt``
 included, the owner cancels the queued work and kills the workers at once, keeping what has
-been written.
+been written. The owner waits for its work through :func:`wait_any`, where a Ctrl-C cannot
+leave a future's lock taken (and the pool's shutdown waiting for it forever).
 """
 
 from __future__ import annotations
@@ -17,8 +18,9 @@ import multiprocessing
 import os
 import signal
 import sys
-from collections.abc import Iterator
-from concurrent.futures import ProcessPoolExecutor
+import threading
+from collections.abc import Iterable, Iterator
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 
 PR_SET_PDEATHSIG = 1  # from <sys/prctl.h>
 # The progress queue of a worker process, set by its initializer (a queue cannot be an argument
@@ -57,3 +59,26 @@ def worker_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
             process.kill()
         raise
     pool.shutdown(wait=True)
+
+
+def wait_any(futures: Iterable[Future], timeout: float) -> set[Future]:
+    """The futures done within ``timeout`` seconds (``concurrent.futures.wait``, the first
+    completed), with a Ctrl-C held until it returns and raised then. ``wait`` takes every
+    future's lock in turn, and a KeyboardInterrupt between two left one taken: the pool's
+    shutdown then blocked on it, and ``okbc benchmark`` (21,000 futures, so mostly taking locks)
+    hung after printing that it was interrupted. Ctrl-C arrives at most ``timeout`` late."""
+    # Signals reach Python in the main thread only, and a handler installed outside Python
+    # (getsignal: None) could not be put back.
+    if threading.current_thread() is not threading.main_thread() or (
+        signal.getsignal(signal.SIGINT) is None
+    ):
+        return wait(futures, timeout=timeout, return_when=FIRST_COMPLETED).done
+    caught: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
+    try:
+        done = wait(futures, timeout=timeout, return_when=FIRST_COMPLETED).done
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if caught:
+        signal.raise_signal(signal.SIGINT)  # to the handler that was there: KeyboardInterrupt
+    return done

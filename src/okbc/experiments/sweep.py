@@ -43,7 +43,6 @@ import json
 import math
 import os
 import sys
-from concurrent.futures import FIRST_COMPLETED, wait
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -363,6 +362,9 @@ def _finished(out: Path, unit: Unit, text: str, progress: Progress, reported: bo
     progress.update(episodes=unit.experiment.episodes, steps=steps, runs=1)
 
 
+IN_FLIGHT = 2  # units submitted per worker: one running, one queued
+
+
 def _run_locally(pending: list[Unit], out: Path, workers: int | None, progress, pool) -> None:
     workers = min(workers or os.cpu_count() or 1, len(pending))
     if pool is None and workers == 1:
@@ -371,9 +373,15 @@ def _run_locally(pending: list[Unit], out: Path, workers: int | None, progress, 
             _finished(out, unit, text, progress, reported=True)
         return
     with contextlib.nullcontext(pool) if pool is not None else worker_pool(workers) as pool:
-        futures = {pool.submit(learn_unit, u.experiment.to_dict(), u.run): u for u in pending}
-        while futures:
-            done, _ = wait(futures, timeout=0.5, return_when=FIRST_COMPLETED)
+        # A few units ahead of the workers, not all of them: waiting on a future costs the
+        # owner's time (a benchmark has 23,000 units).
+        queued, futures = iter(pending), {}
+        while True:
+            for unit in itertools.islice(queued, IN_FLIGHT * workers - len(futures)):
+                futures[pool.submit(learn_unit, unit.experiment.to_dict(), unit.run)] = unit
+            if not futures:
+                break
+            done = _pool.wait_any(futures, timeout=0.5)
             drain(pool.progress_queue, progress)  # the units' reports while they run
             for future in done:
                 _finished(out, futures.pop(future), future.result(), progress, reported=True)

@@ -125,8 +125,16 @@ def test_ctrl_c_stops_at_once_with_a_clear_message(tmp_path, start, workers):
     assert wait_for(lambda: not any(alive(p) for p in helpers), 5)
 
 
+@pytest.fixture
+def ctrl_c_raises():
+    """Python's own SIGINT handler (a process started in the background ignores SIGINT)."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
 @pytest.mark.parametrize("attempt", range(3))
-def test_ctrl_c_while_waiting_on_many_futures_leaves_none_locked(attempt):
+def test_ctrl_c_while_waiting_on_many_futures_leaves_none_locked(attempt, ctrl_c_raises):
     """``wait`` takes each future's lock in turn: waiting on thousands of them with no timeout,
     the loop spends nearly all its time taking locks, where a KeyboardInterrupt left one taken
     and the pool's shutdown hung on it. wait_any raises the Ctrl-C only once wait returned."""

@@ -54,7 +54,11 @@ episode) and Cart-Pole (9 steps), so 4-d tasks keep 0.05; and in a 6-d cube whos
 is reachable no method learned (make_agent, Fourier and tile coding all at the 1,000-step
 limit), so okbc's 6-d task has 2 coordinates to move among 4 that drift. What is left open: the
 optimism explores every cell it can reach, which in a task of many relevant dimensions is more
-than any episode budget.
+than any episode budget. Tried as a user would on a task in no file of okbc, Gymnasium's
+LunarLander-v3 (8-d, rewards from -100 to +100, 1,000 steps; two runs of 200 episodes, seeds
+7000-7001): mean return -284 and -278 against a uniform random policy's -210 (50 episodes),
+worse than random for the first 100 episodes or so (-605 and -296 over the first 20) and
+-131 to -137 over the last 60: below 0 on the any-task suite's normalised score.
 """
 
 from __future__ import annotations

@@ -58,7 +58,11 @@ than any episode budget. Tried as a user would on a task in no file of okbc, Gym
 LunarLander-v3 (8-d, rewards from -100 to +100, 1,000 steps; two runs of 200 episodes, seeds
 7000-7001): mean return -284 and -278 against a uniform random policy's -210 (50 episodes),
 worse than random for the first 100 episodes or so (-605 and -296 over the first 20) and
--131 to -137 over the last 60: below 0 on the any-task suite's normalised score.
+-131 to -137 over the last 60: below 0 on the any-task suite's normalised score. The prior
+was the cause (it grew 86 centres, 344 features, in 100 episodes): R-max's bound assumes the
+best reward can come at every step, and a one-off bonus (a landing's +100) made it about
+100,000 against returns of a few hundred; with gamma = 1 and the highest return-to-go
+instead (the ``horizon`` ablation) the first seed's mean was -215.
 """
 
 from __future__ import annotations

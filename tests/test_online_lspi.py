@@ -312,3 +312,21 @@ def test_it_learns_acrobot():
 def test_bad_settings_are_refused(kwargs, message):
     with pytest.raises(ValueError, match=message):
         OnlineLSPI(gym.make("okbc/MountainCar-v0"), Fourier(), **kwargs)
+
+
+@pytest.mark.parametrize("n", [1, 3, 4, 7, 9])
+@pytest.mark.parametrize("k", ["one row", "every row"])
+def test_the_inverse_times_u_has_the_bits_of_one_sum_per_row(n, k):
+    """Four rows at a time (and the rows left over) sum each row in the order of the active
+    rows, as one loop per row does: equal to the bit, not merely close."""
+    rng = np.random.default_rng(n)
+    inverse, phi = rng.normal(size=(n, n)), rng.normal(size=(n, 2))
+    rows = np.array([n - 1] if k == "one row" else range(n), dtype=np.int64)
+    expected = np.zeros(n)
+    for i in range(n):
+        total = 0.0
+        for j in rows:
+            total += inverse[i, j] * phi[j, 1]
+        expected[i] = total
+    got = online_lspi.times_sparse(inverse, rows, len(rows), phi, 1, n)
+    assert got.tobytes() == expected.tobytes()

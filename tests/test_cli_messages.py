@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import io
 
+import gymnasium as gym
 import pytest
 
 from okbc.cli import main
@@ -61,3 +62,27 @@ def test_legends_show_the_settings_that_differ_from_the_defaults(tmp_path):
     assert (
         method_label(Results(fourier, {}, tmp_path, {})) == "O(2) Fourier, SARSA(λ) (alpha=0.002)"
     )
+
+
+MISSING = "Box2D is not installed, run `pip install box2d`"
+
+
+def _needs_box2d(**kwargs):
+    raise gym.error.DependencyNotInstalled(MISSING)
+
+
+def test_an_env_missing_its_extra_is_one_line_naming_it_and_writes_nothing(tmp_path, capsys):
+    # Gymnasium's LunarLander-v3 without Box2D: its registered id passes okbc's checks and
+    # gym.make raises Gymnasium's own error (before: a 30-line traceback).
+    env_id = "OkbcTest/NeedsBox2D-v0"
+    gym.register(id=env_id, entry_point=_needs_box2d)
+    try:
+        with pytest.raises(SystemExit) as exit_info:
+            main(["run", "--env", env_id, "--episodes", "2", "--runs", "1", "--workers", "1",
+                  "--out", str(tmp_path / "r")])  # fmt: skip
+    finally:
+        del gym.registry[env_id]
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert err == f"okbc: error: DependencyNotInstalled: {MISSING}\n"
+    assert not (tmp_path / "r").exists()

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import TextIO
 
 import numpy as np
+from gymnasium.error import Error as GymnasiumError
 
 # Only what parsing needs is imported here; each command imports the rest (scipy, matplotlib,
 # the runner), so that `okbc --help` and argument errors answer at once.
@@ -45,6 +46,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.exit(2, f"okbc: error: {exc}\n" + (DISK_FULL if full else ""))
     except (ValueError, TypeError, ImportError) as exc:
         parser.exit(2, f"okbc: error: {exc}\n")
+    except GymnasiumError as exc:  # an env that cannot be made: a missing extra (Box2D), ...
+        parser.exit(2, f"okbc: error: {type(exc).__name__}: {exc}\n")
     except RuntimeError as exc:
         from okbc.experiments.runner import UnfinishedResultsError
 

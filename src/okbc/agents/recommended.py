@@ -63,6 +63,24 @@ was the cause (it grew 86 centres, 344 features, in 100 episodes): R-max's bound
 best reward can come at every step, and a one-off bonus (a landing's +100) made it about
 100,000 against returns of a few hundred; with gamma = 1 and the highest return-to-go
 instead (the ``horizon`` ablation) the first seed's mean was -215.
+
+Tried after that on the suite's own tuning experiments (the 10 tuning runs of each of its 13
+tasks) and on LunarLander-v3 (seeds 7000-7001), and not taken:
+
+* **Optimism relative to the returns seen** in place of R-max's bound: the highest discounted
+  return-to-go of any state so far, a truncated episode's tail valued at the prior itself (so
+  that a shift still moves it by c / (1 - gamma)). LunarLander-v3 -176 and -200 (-166 and
+  -169 with the prior kept at 0 or above), better than a random policy; but lower on the
+  suite where R-max's bound is the right one: Cart-Pole with RL-Library's reward -1.0 against
+  -0.5 (every return seen is a failure's, so the prior offers no optimism; R-max's is the
+  reward 0 at every step), CartPole-v1 366 against 412, the shifted pendulum 2,736 against
+  2,939 (less the shift: -664 against -461); p = 0.002, 0.037 and 0.002, Wilcoxon
+  signed-rank over the 10 runs.
+* **The best episode's reward per step, times H**, as the prior: LunarLander-v3 -287 and -269.
+* **True online SARSA(lambda)** in place of SARSA(lambda): a higher mean on 10 of the 13 tasks
+  (Acrobot-v1 -152 against -174, Mountain Car -144.5 against -148.8), none of them significant
+  at 0.05 (Wilcoxon signed-rank over the 10 runs), and lower on all three Cart-Pole tasks
+  (598 against 652, CartPole-v1 384 against 412) and on LunarLander-v3 (-291 and -429).
 """
 
 from __future__ import annotations

@@ -15,6 +15,7 @@ from okbc.experiments.benchmark import any_task
 from okbc.experiments.benchmark.protocol import Method, Protocol, Suite, Task, experiment
 from okbc.experiments.config import Experiment
 from okbc.experiments.results import Results
+from okbc.experiments.statistics import decimals_for, interval_text
 
 TINY = Protocol("test", tuning_runs=2, report_runs=3, max_episodes=None)
 TASKS = (
@@ -70,6 +71,12 @@ def test_the_report_normalises_make_agent_between_random_and_the_best_reference(
         assert low <= agent["normalised"] <= high
         assert set(numbers["agents"]) == {"make_agent", any_task.ABLATION_METHODS[0].key}
         assert task.title in text
+        # The row as read: the score to two decimals (a goal of 0.9: a 0.86 printed as "1"
+        # hid a miss), the return to three significant digits (Cart-Pole's -1 to 0).
+        row = next(line for line in text.splitlines() if line.startswith(f"| {task.title} |"))
+        score = f"{agent['normalised']:.2f} [{low:.2f}, {high:.2f}]"
+        digits = decimals_for(agent["mean"], *agent["ci"])
+        assert row.split(" | ")[1:3] == [interval_text(agent["mean"], agent["ci"], digits), score]
     scores = [data["tasks"][t.key]["agents"]["make_agent"]["normalised"] for t in TASKS]
     assert data["met"] == [t.key for t, s in zip(TASKS, scores, strict=True) if s >= any_task.GOAL]
     assert f"on {len(data['met'])} of 2 tasks" in text

@@ -8,7 +8,13 @@ import pytest
 
 from okbc.experiments import Experiment
 from okbc.experiments.results import Results, failure_steps
-from okbc.experiments.statistics import compare, curve_band, impute_failures, mean_interval
+from okbc.experiments.statistics import (
+    compare,
+    curve_band,
+    decimals_for,
+    impute_failures,
+    mean_interval,
+)
 
 
 def results(steps, task="mountain_car", settings=None):
@@ -92,3 +98,12 @@ def test_curve_band_brackets_the_mean_per_episode():
     mean, low, high = curve_band(values)
     assert mean.shape == low.shape == (30,)
     assert (low <= mean).all() and (mean <= high).all() and (high - low).min() > 0
+
+
+@pytest.mark.parametrize(
+    ("values", "decimals"),
+    [((-396.0, -410.0, -385.0), 0), ((-0.6, -0.7, -0.5), 3), ((-1.0, -0.99), 2), ((12.3,), 1),
+     ((0.0,), 2), ((float("nan"), 5.0), 2), ((-34_093.0,), 0), ((1e-9,), 3)],
+)  # fmt: skip
+def test_decimals_show_the_largest_value_with_three_significant_digits(values, decimals):
+    assert decimals_for(*values) == decimals

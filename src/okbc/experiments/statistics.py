@@ -145,12 +145,22 @@ def bad_side_bound(mean: float, interval: tuple[float, float], higher_is_better:
     return -low if higher_is_better else high
 
 
-def interval_text(mean: float, interval: tuple[float, float]) -> str:
-    """``mean [low, high]`` as the reports print it (the mean alone without an interval)."""
+def interval_text(mean: float, interval: tuple[float, float], digits: int = 0) -> str:
+    """``mean [low, high]`` as the reports print it, with ``digits`` decimals (the mean alone
+    without an interval)."""
     low, high = interval
     if not np.isfinite(low):
-        return f"{mean:,.0f}"
-    return f"{mean:,.0f} [{low:,.0f}, {high:,.0f}]"
+        return f"{mean:,.{digits}f}"
+    return f"{mean:,.{digits}f} [{low:,.{digits}f}, {high:,.{digits}f}]"
+
+
+def decimals_for(*values: float, significant: int = 3) -> int:
+    """Decimals that show the largest of ``values`` with ``significant`` digits (none past
+    the point for 100 and more): returns of -0.6 a run and of -10,000 in one table."""
+    largest = max((abs(v) for v in values if np.isfinite(v)), default=0.0)
+    if largest == 0.0:
+        return significant - 1
+    return int(np.clip(significant - 1 - np.floor(np.log10(largest)), 0, significant))
 
 
 def holm(p_values: list[float]) -> list[float]:

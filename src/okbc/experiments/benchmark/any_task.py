@@ -49,7 +49,7 @@ from okbc.experiments.benchmark.protocol import TASKS as BENCHMARK_TASKS
 from okbc.experiments.benchmark.report import _wall_time_text, setting_text
 from okbc.experiments.benchmark.rows import normalised, task_ends
 from okbc.experiments.runner import source_revision
-from okbc.experiments.statistics import interval_text, iqm, mean_interval
+from okbc.experiments.statistics import decimals_for, interval_text, iqm, mean_interval
 
 GOAL = 0.9  # make_agent's normalised score the issue asks for on every task
 RLGLUE_CAP = 10_000  # okbc.envs.RLGLUE_MAX_STEPS, the RL-Glue tasks' step cap
@@ -142,6 +142,17 @@ def task_numbers(task: Task, results: dict, suite: Suite) -> dict:
     }
 
 
+SCORE_DIGITS = 2  # a normalised score's decimals: the goal is 0.9
+
+
+def _return_text(*scored: dict) -> list[str]:
+    """Mean returns with their intervals, in one precision: three significant digits of the
+    largest (Cart-Pole with RL-Library's reward returns -1 to 0 a run, Mountain Car -10,000
+    to -100)."""
+    digits = decimals_for(*(v for s in scored for v in (s["mean"], *s["ci"])))
+    return [interval_text(s["mean"], s["ci"], digits) for s in scored]
+
+
 def write_report(
     report_dir: Path, suite: Suite, blocks: dict, chosen: dict, invocations: list, learning
 ) -> Path:
@@ -197,8 +208,8 @@ def write_report(
         agent, ends = n["agents"][MAKE_AGENT.key], n["ends"]
         best = n["references"][ends["best_method"]]
         lines.append(
-            f"| {t.title} | {interval_text(agent['mean'], agent['ci'])} | "
-            f"{interval_text(agent['normalised'], agent['normalised_ci'])} | "
+            f"| {t.title} | {_return_text(agent)[0]} | "
+            f"{interval_text(agent['normalised'], agent['normalised_ci'], SCORE_DIGITS)} | "
             f"{suite.method(ends['best_method']).title}: {ends['best']:,.1f} "
             f"({setting_text(best['chosen'])}) | {ends['random']:,.1f} |"
         )
@@ -218,7 +229,9 @@ def write_report(
         lines.append(
             f"| {t.title} | "
             + " | ".join(
-                interval_text(agents[m.key]["normalised"], agents[m.key]["normalised_ci"])
+                interval_text(
+                    agents[m.key]["normalised"], agents[m.key]["normalised_ci"], SCORE_DIGITS
+                )
                 if m.key in agents
                 else "-"
                 for m in ABLATION_METHODS
@@ -234,10 +247,12 @@ def write_report(
             "| method | chosen | return | normalised |",
             "|---|---|---|---|",
         ]
-        for key, row in sorted(refs.items(), key=lambda kv: -kv[1]["mean"]):
+        ranked = sorted(refs.items(), key=lambda kv: -kv[1]["mean"])
+        texts = _return_text(*(row for _, row in ranked))
+        for (key, row), text in zip(ranked, texts, strict=True):
             lines.append(
-                f"| {suite.method(key).title} | {setting_text(row['chosen'])} | "
-                f"{interval_text(row['mean'], row['ci'])} | {row['normalised']:.2f} |"
+                f"| {suite.method(key).title} | {setting_text(row['chosen'])} | {text} | "
+                f"{row['normalised']:.{SCORE_DIGITS}f} |"
             )
         lines.append("")
     path = report_dir / "ANY_TASK.md"

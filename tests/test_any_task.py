@@ -80,6 +80,11 @@ def test_the_report_normalises_make_agent_between_random_and_the_best_reference(
     scores = [data["tasks"][t.key]["agents"]["make_agent"]["normalised"] for t in TASKS]
     assert data["met"] == [t.key for t, s in zip(TASKS, scores, strict=True) if s >= any_task.GOAL]
     assert f"on {len(data['met'])} of 2 tasks" in text
+    for task, score in zip(TASKS, scores, strict=True):  # each miss named with its shortfall
+        missed = f"{task.title} {score:.2f} ["
+        assert (missed in text) == (score < any_task.GOAL)
+        if score < any_task.GOAL:
+            assert f"{any_task.GOAL - score:.2f} short" in text
     assert "This is the short check" in text  # not the full protocol
 
 
@@ -173,3 +178,17 @@ def test_the_shifted_pendulum_is_the_pendulum_with_every_reward_positive():
         rewards[key] = np.array([env.step(a)[1] for a in actions])
     assert np.allclose(rewards["pendulum_plus_17"], rewards["pendulum"] + any_task.PENDULUM_SHIFT)
     assert rewards["pendulum_plus_17"].min() > 0 > rewards["pendulum"].max()
+
+
+def test_the_result_names_every_miss_worst_first_with_its_shortfall():
+    def agent(score, low, high):
+        return {"agents": {"make_agent": {"normalised": score, "normalised_ci": [low, high]}}}
+
+    suite = Suite(TINY, TASKS, METHODS, check=None, random_policy=bench.RANDOM_POLICY)
+    numbers = {"puddles": agent(0.86, 0.8, 0.9), "cartpole_half": agent(0.42, 0.3, 0.5)}
+    text = any_task._misses_text(suite, numbers, met=[])
+    assert text == (
+        " Misses: tiny CartPole-v1, +0.5 0.42 [0.30, 0.50], 0.48 short;"
+        " tiny Puddle World 0.86 [0.80, 0.90], 0.04 short."
+    )
+    assert any_task._misses_text(suite, numbers, met=["puddles", "cartpole_half"]) == ""

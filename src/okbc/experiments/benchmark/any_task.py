@@ -153,6 +153,21 @@ def _return_text(*scored: dict) -> list[str]:
     return [interval_text(s["mean"], s["ci"], digits) for s in scored]
 
 
+def _misses_text(suite: Suite, numbers: dict, met: list[str]) -> str:
+    """Each task where make_agent misses the goal, by how much (worst first)."""
+    missed = [
+        (numbers[t.key]["agents"][MAKE_AGENT.key], t) for t in suite.tasks if t.key not in met
+    ]
+    if not missed:
+        return ""
+    parts = [
+        f"{t.title} {a['normalised']:.2f} [{a['normalised_ci'][0]:.2f}, "
+        f"{a['normalised_ci'][1]:.2f}], {GOAL - a['normalised']:.2f} short"
+        for a, t in sorted(missed, key=lambda at: at[0]["normalised"])
+    ]
+    return " Misses: " + "; ".join(parts) + "."
+
+
 def write_report(
     report_dir: Path, suite: Suite, blocks: dict, chosen: dict, invocations: list, learning
 ) -> Path:
@@ -196,9 +211,9 @@ def write_report(
         "reference's; intervals are bootstrap 95% (BCa) over per-run means. A diverged run's "
         "missing episodes count as the task's worst return.",
         "",
-        f"**Result.** make_agent reaches the goal of {GOAL} on {len(met)} of {len(scores)} "
-        f"tasks; across tasks its IQM normalised score is {iqm(scores):.2f}, its lowest "
-        f"{scores.min():.2f}.",
+        f"**Result.** make_agent reaches the goal of {GOAL} (its mean normalised score) on "
+        f"{len(met)} of {len(scores)} tasks; across tasks its IQM normalised score is "
+        f"{iqm(scores):.2f}, its lowest {scores.min():.2f}." + _misses_text(suite, numbers, met),
         "",
         "| task | make_agent: return | normalised | best reference (its setting) | random |",
         "|---|---|---|---|---|",

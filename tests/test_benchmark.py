@@ -729,3 +729,51 @@ def test_an_invocation_names_its_suite_and_a_crafted_suite_is_refused(tiny, tmp_
     )
     with pytest.raises(ValueError, match="optionally suite"):
         bench.run.read_invocations(tmp_path)
+
+
+def test_each_pairs_improvement_is_rliables_bootstrapped_once_and_its_mirror_is_exact():
+    from rliable import metrics
+
+    from okbc.experiments.benchmark import aggregate
+
+    rng = np.random.default_rng(3)
+    scores = {
+        m: rng.normal(size=(5, 2)) + shift for m, shift in zip("abc", (0.0, 0.3, 0.3), strict=True)
+    }
+    scores["c"][:, 1] = scores["b"][:, 1]  # ties count a half
+    table = aggregate._improvement(scores, reps=50)
+    assert set(table) == set(scores) and all(set(table[m]) == set(scores) - {m} for m in scores)
+    for a in scores:
+        for b, (p, (low, high)) in table[a].items():
+            assert p == pytest.approx(metrics.probability_of_improvement(scores[a], scores[b]))
+            assert aggregate.probability_of_improvement(scores[a], scores[b]) == pytest.approx(
+                metrics.probability_of_improvement(scores[a], scores[b]), abs=1e-12
+            )
+            assert low <= p <= high
+            mirror_p, mirror_ci = table[b][a]
+            assert mirror_p == pytest.approx(1.0 - p)
+            assert mirror_ci == pytest.approx([1.0 - high, 1.0 - low], abs=1e-12)
+    # the first pair's interval is rliable's own, from the same generator
+    _, cis = aggregate._estimates(
+        {"ab": (scores["a"], scores["b"])}, metrics.probability_of_improvement, 50
+    )
+    assert table["a"]["b"][1] == pytest.approx([float(v) for v in cis["ab"][:, 0]], abs=1e-12)
+
+
+@pytest.mark.parametrize("shape", [(3, 4), (50, 4), (7, 1), (2, 2)])
+def test_the_aggregates_statistics_are_rliables_own(shape):
+    from rliable import library as rly
+    from rliable import metrics
+
+    from okbc.experiments.benchmark import aggregate
+
+    rng = np.random.default_rng(shape[0])
+    x = np.round(rng.normal(0.5, 0.6, size=shape), 1)  # rounded: ties, and runs at a threshold
+    assert aggregate.iqm(x) == pytest.approx(metrics.aggregate_iqm(x), abs=1e-12)
+    np.testing.assert_array_equal(
+        aggregate.score_distribution(x), rly.score_distributions(x, aggregate.PROFILE_TAUS)
+    )
+    # and so are their bootstrap intervals, from the same resamples
+    ours = aggregate._estimates({"m": x}, aggregate.iqm, 200)[1]["m"]
+    theirs = aggregate._estimates({"m": x}, metrics.aggregate_iqm, 200)[1]["m"]
+    np.testing.assert_allclose(ours, theirs, rtol=0, atol=1e-12)

@@ -44,9 +44,25 @@ def _estimates(score_dict, func, reps):
     return rly.get_interval_estimates(score_dict, func, reps=reps)
 
 
+# rliable's statistics, as its bootstraps evaluate them thousands of times per method: the same
+# numbers without scipy's checks on every call (over 90% of a report's time; tested equal).
+def iqm(x: np.ndarray) -> float:
+    """``metrics.aggregate_iqm``: scipy's ``trim_mean`` of a quarter at each end, over every
+    run and task."""
+    ranked = np.sort(x, axis=None)
+    cut = int(0.25 * ranked.size)
+    return float(np.mean(ranked[cut : ranked.size - cut]))
+
+
+def score_distribution(x: np.ndarray) -> np.ndarray:
+    """``library.score_distributions(x, PROFILE_TAUS)``: the fraction of every run and task
+    scoring above each threshold."""
+    return np.mean(x.reshape(-1, 1) > PROFILE_TAUS, axis=0)
+
+
 def _iqm_and_mean(scores: dict, reps: int) -> dict:
     point, intervals = _estimates(
-        scores, lambda x: np.array([metrics.aggregate_iqm(x), metrics.aggregate_mean(x)]), reps
+        scores, lambda x: np.array([iqm(x), metrics.aggregate_mean(x)]), reps
     )
     return {
         m: {
@@ -87,13 +103,8 @@ def aggregate(
             for m, numbers in again.items():
                 others[m]["confirmation"] = numbers
     # rliable's create_performance_profile, whose bootstrap takes no generator
-    profiles, profile_cis = _estimates(
-        scores, lambda x: rly.score_distributions(x, PROFILE_TAUS), reps
-    )
-    pairs = {f"{a},{b}": (scores[a], scores[b]) for a in scores for b in scores if a != b}
-    improvement, improvement_cis = _estimates(
-        pairs, metrics.probability_of_improvement, improvement_reps
-    )
+    profiles, profile_cis = _estimates(scores, score_distribution, reps)
+    improvement = _improvement(scores, improvement_reps)
     return {
         "tasks": list(per_run),
         "normalisation": NORMALISATION,
@@ -108,15 +119,32 @@ def aggregate(
                 m: {"fraction": profiles[m].tolist(), "ci": profile_cis[m].tolist()} for m in scores
             },
         },
-        "probability_of_improvement": {
-            a: {
-                b: [
-                    float(improvement[f"{a},{b}"]),
-                    [float(v) for v in improvement_cis[f"{a},{b}"][:, 0]],
-                ]
-                for b in scores
-                if b != a
-            }
-            for a in scores
-        },
+        "probability_of_improvement": improvement,
     }
+
+
+def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> float:
+    """rliable's ``metrics.probability_of_improvement`` of runs ``x`` over runs ``y`` (each
+    (runs, tasks)): per task P(X > Y) + P(X = Y) / 2, Mann-Whitney's U / (n m), averaged over
+    tasks. Every pair of runs compared at once: the same number, without a call of scipy's
+    ``mannwhitneyu`` per task and resample (about 30 times the time)."""
+    above = (x[:, None, :] > y[None, :, :]).mean(axis=(0, 1))
+    level = (x[:, None, :] == y[None, :, :]).mean(axis=(0, 1))
+    return float(np.mean(above + 0.5 * level))
+
+
+def _improvement(scores: dict, reps: int) -> dict[str, dict[str, list]]:
+    """``{a: {b: [P(a > b), [low, high]]}}`` for every ordered pair. Each unordered pair is
+    bootstrapped once: P(b > a) is 1 - P(a > b) in every resample (Mann-Whitney's U of the
+    two add up to n m), so its percentile interval is the mirror, [1 - high, 1 - low]. The
+    resamples were a report's slowest part (30 methods: 870 ordered pairs x 500 resamples x 4
+    tasks of scipy's mannwhitneyu, 20 minutes and more)."""
+    names = list(scores)
+    pairs = {(a, b): (scores[a], scores[b]) for i, a in enumerate(names) for b in names[i + 1 :]}
+    points, cis = _estimates(pairs, probability_of_improvement, reps)
+    table: dict[str, dict[str, list]] = {a: {} for a in names}
+    for a, b in pairs:
+        p, (low, high) = float(points[a, b]), (float(v) for v in cis[a, b][:, 0])
+        table[a][b] = [p, [low, high]]
+        table[b][a] = [1.0 - p, [1.0 - high, 1.0 - low]]
+    return {a: {b: table[a][b] for b in names if b != a} for a in names}

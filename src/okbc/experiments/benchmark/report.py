@@ -497,7 +497,10 @@ def aggregate_section(numbers: dict | None, suite: Suite, marked: set[str]) -> l
         "(Agarwal et al., NeurIPS 2021); higher is better. P(improves on the next): the "
         "probability that a report run of the method scores above a report run of the one "
         f"below it, averaged over tasks ({numbers['improvement_reps']} resamples for its "
-        "interval; every pair is in BENCHMARK.json). The figures show the report block. "
+        "interval, drawn once per pair: B over A is 1 - A over B in every resample, and its "
+        "interval the mirror; every pair is in BENCHMARK.json). The statistics are rliable's, "
+        "evaluated without scipy's per-call checks (okbc's tests hold them equal). The "
+        "figures show the report block. "
         f"{COLLAPSE_MARK}: collapses on some task.\n",
         "![aggregate](figures/benchmark_aggregate.png)\n",
         "![performance profiles](figures/benchmark_profiles.png)\n",

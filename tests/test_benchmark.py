@@ -715,6 +715,9 @@ def test_each_suite_times_its_own_invocations_of_a_shared_folder():
     assert text.startswith("Wall time: 3.0 minutes over 3 invocations (2.0, 1.0)")
     assert "1 killed before recording its time" in text
     assert "the folder's 2 other invocations" in text
+    assert text.endswith(
+        "; the statistics and figures of this report, after the runs, are not counted."
+    )
     assert bench.report._wall_time_text(invocations, "any-task").startswith(
         "Wall time: 50.0 minutes; the folder's 4 other invocations"
     )

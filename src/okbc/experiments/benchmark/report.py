@@ -70,7 +70,8 @@ def _learning_text(suite: Suite, learning_seconds: dict[str, dict[str, float]]) 
 
 def _wall_time_text(invocations: list[dict], suite: str) -> str:
     """The wall time of every invocation of ``suite`` (a protocol's name) that ran on the
-    results folder (each resumes the units the earlier ones finished), this one included; the
+    results folder (each resumes the units the earlier ones finished), this one included, up to
+    the end of its runs (its report is written after: benchmarks/report_statistics.py); the
     folder's other invocations (other suites', which may have run units this one shares, or
     from before invocations named their suite) are counted and named, not timed."""
     others = len([i for i in invocations if i.get("suite") != suite])
@@ -89,7 +90,7 @@ def _wall_time_text(invocations: list[dict], suite: str) -> str:
             f"; the folder's {others} other invocations (of other suites, whose units this one "
             "may share, or from before invocations named their suite) are not timed here"
         )
-    return text + "."
+    return text + "; the statistics and figures of this report, after the runs, are not counted."
 
 
 def setting_text(setting: dict) -> str:

@@ -127,7 +127,7 @@ def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> float:
     """rliable's ``metrics.probability_of_improvement`` of runs ``x`` over runs ``y`` (each
     (runs, tasks)): per task P(X > Y) + P(X = Y) / 2, Mann-Whitney's U / (n m), averaged over
     tasks. Every pair of runs compared at once: the same number, without a call of scipy's
-    ``mannwhitneyu`` per task and resample (about 30 times the time)."""
+    ``mannwhitneyu`` per task and resample (about 20 times the time)."""
     above = (x[:, None, :] > y[None, :, :]).mean(axis=(0, 1))
     level = (x[:, None, :] == y[None, :, :]).mean(axis=(0, 1))
     return float(np.mean(above + 0.5 * level))

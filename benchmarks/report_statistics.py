@@ -82,7 +82,7 @@ def main() -> None:
         "score_distribution": lambda s: rly.score_distributions(s, aggregate.PROFILE_TAUS),
         "probability_of_improvement": metrics.probability_of_improvement,
     }
-    seconds = {}
+    seconds, intervals = {}, {}
     for label, patches in (("okbc", {}), ("rliable", rliables)):
         with mock.patch.multiple(aggregate, **patches) if patches else contextlib.nullcontext():
             start = time.perf_counter()
@@ -90,12 +90,12 @@ def main() -> None:
                 per_run, ends, per_run, reps=reps, improvement_reps=improvement_reps
             )
             seconds[label] = time.perf_counter() - start
-        seconds[label, "iqm"] = result["methods"]["m0"]["iqm_ci"]
+        intervals[label] = result["methods"]["m0"]["iqm_ci"]
     print(
         f"aggregate(): {args.methods} methods, both blocks, {reps} and {improvement_reps} "
         f"resamples: okbc {seconds['okbc']:.1f} s, rliable's statistics "
         f"{seconds['rliable']:.1f} s, ratio {seconds['rliable'] / seconds['okbc']:.1f}x; "
-        f"the same intervals: {np.allclose(seconds['okbc', 'iqm'], seconds['rliable', 'iqm'])}"
+        f"the same intervals: {np.allclose(intervals['okbc'], intervals['rliable'])}"
     )
 
 

@@ -107,3 +107,15 @@ def test_curve_band_brackets_the_mean_per_episode():
 )  # fmt: skip
 def test_decimals_show_the_largest_value_with_three_significant_digits(values, decimals):
     assert decimals_for(*values) == decimals
+
+
+@pytest.mark.parametrize("axis", [-1, 0, None])
+def test_iqm_is_scipys_trimmed_mean_at_a_quarter(axis):
+    from scipy import stats
+
+    from okbc.experiments.statistics import iqm
+
+    values = np.round(np.random.default_rng(1).normal(size=(7, 9)), 1)  # ties included
+    np.testing.assert_allclose(
+        iqm(values, axis=axis), stats.trim_mean(values, 0.25, axis=axis), rtol=0, atol=1e-12
+    )

@@ -84,10 +84,16 @@ def mean_interval(values: np.ndarray) -> tuple[float, tuple[float, float]]:
 
 def iqm(values, axis=-1):
     """The interquartile mean: the mean of the middle half (rliable's, scipy's trim_mean at
-    0.25): robust to the rare collapsed run that moves a mean."""
-    from scipy import stats
-
-    return stats.trim_mean(values, 0.25, axis=axis)
+    0.25, over every value with ``axis=None``): robust to the rare collapsed run that moves a
+    mean. In numpy alone: rliable's bootstraps call it thousands of times per method, and
+    scipy's checks on every call cost far more than the number."""
+    values = np.asarray(values, dtype=float)
+    if axis is None:
+        values, axis = values.ravel(), 0
+    ranked = np.sort(values, axis=axis)
+    n = ranked.shape[axis]
+    cut = int(0.25 * n)
+    return np.mean(np.take(ranked, np.arange(cut, n - cut), axis=axis), axis=axis)
 
 
 def iqm_interval(values: np.ndarray) -> tuple[float, tuple[float, float]]:

@@ -12,6 +12,7 @@ import numpy as np
 from rliable import library as rly
 from rliable import metrics
 
+from okbc.experiments import statistics
 from okbc.experiments.benchmark.rows import normalised
 
 # The distinct protocols: Cart-Pole's +1 reward repeats the RL-Library one's runs with
@@ -47,11 +48,8 @@ def _estimates(score_dict, func, reps):
 # rliable's statistics, as its bootstraps evaluate them thousands of times per method: the same
 # numbers without scipy's checks on every call (over 90% of a report's time; tested equal).
 def iqm(x: np.ndarray) -> float:
-    """``metrics.aggregate_iqm``: scipy's ``trim_mean`` of a quarter at each end, over every
-    run and task."""
-    ranked = np.sort(x, axis=None)
-    cut = int(0.25 * ranked.size)
-    return float(np.mean(ranked[cut : ranked.size - cut]))
+    """``metrics.aggregate_iqm``: the interquartile mean over every run and task."""
+    return float(statistics.iqm(x, axis=None))
 
 
 def score_distribution(x: np.ndarray) -> np.ndarray:

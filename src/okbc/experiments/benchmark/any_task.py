@@ -161,8 +161,8 @@ def _misses_text(suite: Suite, numbers: dict, met: list[str]) -> str:
     if not missed:
         return ""
     parts = [
-        f"{t.title} {a['normalised']:.2f} [{a['normalised_ci'][0]:.2f}, "
-        f"{a['normalised_ci'][1]:.2f}], {GOAL - a['normalised']:.2f} short"
+        f"{t.title} {interval_text(a['normalised'], a['normalised_ci'], SCORE_DIGITS)}, "
+        f"{GOAL - a['normalised']:.{SCORE_DIGITS}f} short"
         for a, t in sorted(missed, key=lambda at: at[0]["normalised"])
     ]
     return " Misses: " + "; ".join(parts) + "."

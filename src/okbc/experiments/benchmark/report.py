@@ -71,7 +71,7 @@ def _learning_text(suite: Suite, learning_seconds: dict[str, dict[str, float]]) 
 def _wall_time_text(invocations: list[dict], suite: str) -> str:
     """The wall time of every invocation of ``suite`` (a protocol's name) that ran on the
     results folder (each resumes the units the earlier ones finished), this one included, up to
-    the end of its runs (its report is written after: benchmarks/report_statistics.py); the
+    the end of its runs (its report is written after them); the
     folder's other invocations (other suites', which may have run units this one shares, or
     from before invocations named their suite) are counted and named, not timed."""
     others = len([i for i in invocations if i.get("suite") != suite])

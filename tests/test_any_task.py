@@ -180,9 +180,15 @@ def test_the_shifted_pendulum_is_the_pendulum_with_every_reward_positive():
     assert rewards["pendulum_plus_17"].min() > 0 > rewards["pendulum"].max()
 
 
+def agent(score, low, high, ahead=True):
+    """A task's numbers as task_numbers writes them, make_agent's only."""
+    return {
+        "agents": {"make_agent": {"normalised": score, "normalised_ci": [low, high]}},
+        "ends": {"ahead": ahead},
+    }
+
+
 def test_the_result_names_every_miss_worst_first_with_its_shortfall():
-    def agent(score, low, high):
-        return {"agents": {"make_agent": {"normalised": score, "normalised_ci": [low, high]}}}
 
     suite = Suite(TINY, TASKS, METHODS, check=None, random_policy=bench.RANDOM_POLICY)
     numbers = {"puddles": agent(0.86, 0.8, 0.9), "cartpole_half": agent(0.42, 0.3, 0.5)}
@@ -192,3 +198,15 @@ def test_the_result_names_every_miss_worst_first_with_its_shortfall():
         " tiny Puddle World 0.86 [0.80, 0.90], 0.04 short."
     )
     assert any_task._misses_text(suite, numbers, met=["puddles", "cartpole_half"]) == ""
+
+
+def test_a_task_no_tuned_method_beats_random_on_is_named_and_never_met():
+    """With the best reference no better than random, 1 lies on random's wrong side: a score
+    there means nothing, so the task is named apart and not counted as met."""
+    suite = Suite(TINY, TASKS, METHODS, check=None, random_policy=bench.RANDOM_POLICY)
+    numbers = {"puddles": agent(0.95, 0.9, 1.0), "cartpole_half": agent(1.2, 1.1, 1.3, False)}
+    text = any_task._misses_text(suite, numbers, met=["puddles"])
+    assert text == (
+        " No score is defined on tiny CartPole-v1, +0.5: no tuned reference does better than "
+        "the random policy there, so the goal is not met."
+    )

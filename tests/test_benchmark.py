@@ -440,6 +440,9 @@ def test_the_ends_do_not_move_when_a_failing_or_untuned_method_joins():
     blocks["report"][task.key, "f"] = Runs([50.0, 60.0, 70.0])  # better, but not a reference
     assert bench.task_ends(task, blocks, bigger) == ends
     assert bench.normalised(110.0, ends) == 1.0 and bench.normalised(1000.0, ends) == 0.0
+    assert ends["ahead"]
+    blocks["report"][task.key, "t"] = Runs([1000.0, 1100.0, 1200.0])  # worse than random
+    assert not bench.task_ends(task, blocks, suite)["ahead"]
 
 
 def test_running_again_resumes_and_another_protocol_reuses_the_units_it_shares(tiny):

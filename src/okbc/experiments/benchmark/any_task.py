@@ -154,18 +154,26 @@ def _return_text(*scored: dict) -> list[str]:
 
 
 def _misses_text(suite: Suite, numbers: dict, met: list[str]) -> str:
-    """Each task where make_agent misses the goal, by how much (worst first)."""
+    """Each task where make_agent misses the goal, by how much (worst first), and each whose
+    scale is undefined (no tuned method beats random there)."""
     missed = [
-        (numbers[t.key]["agents"][MAKE_AGENT.key], t) for t in suite.tasks if t.key not in met
+        (numbers[t.key]["agents"][MAKE_AGENT.key], t)
+        for t in suite.tasks
+        if t.key not in met and numbers[t.key]["ends"]["ahead"]
     ]
-    if not missed:
-        return ""
     parts = [
         f"{t.title} {interval_text(a['normalised'], a['normalised_ci'], SCORE_DIGITS)}, "
         f"{GOAL - a['normalised']:.{SCORE_DIGITS}f} short"
         for a, t in sorted(missed, key=lambda at: at[0]["normalised"])
     ]
-    return " Misses: " + "; ".join(parts) + "."
+    unscaled = [t.title for t in suite.tasks if not numbers[t.key]["ends"]["ahead"]]
+    text = " Misses: " + "; ".join(parts) + "." if parts else ""
+    if unscaled:
+        text += (
+            " No score is defined on " + ", ".join(unscaled) + ": no tuned reference does "
+            "better than the random policy there, so the goal is not met."
+        )
+    return text
 
 
 def write_report(
@@ -181,7 +189,12 @@ def write_report(
         for key, row in numbers[t.key]["references"].items():
             row["chosen"] = chosen[t.key, key]["setting"]
     scores = np.array([numbers[t.key]["agents"][MAKE_AGENT.key]["normalised"] for t in suite.tasks])
-    met = [t.key for t, s in zip(suite.tasks, scores, strict=True) if s >= GOAL]
+    # where no tuned method beats random the scale is undefined: the goal is not met there
+    met = [
+        t.key
+        for t, s in zip(suite.tasks, scores, strict=True)
+        if s >= GOAL and numbers[t.key]["ends"]["ahead"]
+    ]
     revision = source_revision()
     short = protocol != ANY_TASK_FULL
     lines = [

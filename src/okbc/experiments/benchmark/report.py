@@ -126,16 +126,13 @@ def _resolution_text(table: dict) -> str:
     )
 
 
-def _ends_text(task: Task, ends: dict) -> str:
+def _ends_text(ends: dict) -> str:
     text = (
         f"Normalised: 0 is the uniform random policy "
         f"({interval_text(ends['random'], ends['random_ci'])}), 1 the best tuned method "
         f"({ends['best']:,.1f})."
     )
-    ahead = (
-        ends["best"] > ends["random"] if task.higher_is_better else ends["best"] < ends["random"]
-    )
-    if not ahead:
+    if not ends["ahead"]:
         text += (
             " **The best tuned method does no better than random here: its scores mean little.**"
         )
@@ -155,7 +152,7 @@ def _table(task: Task, table: dict) -> list[str]:
         "best. Collapsed: runs whose AUC is beyond "
         f"{COLLAPSE_FACTOR:g}× the best tuned method's mean (exact 95% interval); "
         f"{COLLAPSE_MARK}: that interval excludes 0 over all the method's runs. "
-        f"{_ends_text(task, ends)} **Power**: a rival with the best's spread whose mean differs "
+        f"{_ends_text(ends)} **Power**: a rival with the best's spread whose mean differs "
         f"from the best's by {_resolution_text(table)} steps is found different with "
         f"probability {POWER:.0%} (each comparison's own figure is in BENCHMARK.json). "
         "(edge: a setting chosen at an end of its grid, beyond which the best may lie.)\n",

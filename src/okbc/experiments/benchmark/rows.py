@@ -72,12 +72,14 @@ def task_ends(task: Task, blocks: dict, suite: Suite) -> dict[str, Any]:
     means = {k: float(np.mean(results[task.key, k].per_run_mean())) for k in references}
     best = (max if task.higher_is_better else min)(means, key=means.get)
     random_mean, random_ci = mean_interval(random.per_run_mean())
+    ahead = means[best] > random_mean if task.higher_is_better else means[best] < random_mean
     return {
         "random": random_mean,
         "random_ci": list(random_ci),
         "random_runs": int(random.steps.shape[0]),
         "best": means[best],
         "best_method": best,
+        "ahead": bool(ahead),  # False: no tuned method beats random, the scale means nothing
     }
 
 

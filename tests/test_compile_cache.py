@@ -48,6 +48,31 @@ def test_one_cache_entry_serves_every_task_and_a_new_process_loads_it(tmp_path):
     assert len(indexes) == 1  # the task is not compiled in: both share it
     for task in ("mountain_car", "acrobot"):
         assert list(tmp_path.rglob(f"{task}.step_rlglue-*.nbi")), task
+    _prune_keeps_what_the_runs_wrote(tmp_path, env)
+
+
+def _okbc_cache(env: dict, *flags: str) -> str:
+    done = subprocess.run(
+        [sys.executable, "-m", "okbc.cli", "cache", *flags],
+        env=env, capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    return done.stdout
+
+
+def _prune_keeps_what_the_runs_wrote(cache: Path, env: dict) -> None:
+    """``okbc cache`` counts every file the runs wrote as in use, and --prune deletes only an
+    entry of another okbc (an episode named after other source) beside them."""
+    written = sorted(p for p in cache.rglob("*") if p.suffix in (".nbi", ".nbc"))
+    episode = next(p for p in written if "run_episode_" in p.name)
+    old = episode.with_name("_kernels.run_episode_0123456789abcdef-1.py311.1.nbc")
+    old.write_bytes(b"an old okbc's episode")
+    text = _okbc_cache(env)
+    assert f"in use: {len(written):,} files" in text and "stale:  1 file," in text, text
+    assert "deleted 1 file," in _okbc_cache(env, "--prune")
+    assert sorted(p for p in cache.rglob("*") if p.suffix in (".nbi", ".nbc")) == written
+    assert f"deleted {len(written):,} files" in _okbc_cache(env, "--clear")
+    assert not [p for p in cache.rglob("*") if p.is_file()]
 
 
 def test_a_comment_or_docstring_keeps_the_code_digest_and_code_does_not():

@@ -201,6 +201,22 @@ def build_parser() -> argparse.ArgumentParser:
         "info", help="tasks, bases, learners and their settings with defaults"
     )
     info.set_defaults(command=cmd_info)
+
+    cache = commands.add_parser(
+        "cache",
+        help="where okbc's compile cache is and how much of it is stale; prune or clear it",
+        description="okbc's compiled kernels are cached on disk (numba's cache: __pycache__ "
+        "beside okbc's modules, or NUMBA_CACHE_DIR). Each okbc version or edit compiles its "
+        "episodes afresh and leaves the old ones behind: they are stale.",
+    )
+    what = cache.add_mutually_exclusive_group()
+    what.add_argument("--prune", action="store_true", help="delete the stale entries")
+    what.add_argument(
+        "--clear",
+        action="store_true",
+        help="delete every entry (the next run compiles everything again: minutes)",
+    )
+    cache.set_defaults(command=cmd_cache)
     return parser
 
 
@@ -424,6 +440,27 @@ def cmd_info(args: argparse.Namespace) -> int:
     for name, cls in LEARNERS.items():
         lines.append(f"  {name}: {inspect.getdoc(cls).splitlines()[0]}")
         lines += _describe_parameters(cls)
+    print("\n".join(lines))
+    return 0
+
+
+def cmd_cache(args: argparse.Namespace) -> int:
+    from okbc import compile_cache
+
+    def amount(paths: list[Path], size: int) -> str:
+        return f"{len(paths):,} file{'' if len(paths) == 1 else 's'}, {size / 2**20:,.1f} MB"
+
+    files = compile_cache.cache_files()
+    folders = ", ".join(str(f) for f in files.folders) or "none yet"
+    lines = [
+        f"okbc's compile cache: {folders}",
+        f"  in use: {amount(files.in_use, compile_cache.size(files.in_use))}",
+        f"  stale:  {amount(files.stale, compile_cache.size(files.stale))} (other okbc versions' "
+        "or Pythons', and episodes of bases or learners of your own)",
+    ]
+    if args.prune or args.clear:
+        gone = files.stale + (files.in_use if args.clear else [])
+        lines.append(f"deleted {amount(gone, compile_cache.remove(gone))}")
     print("\n".join(lines))
     return 0
 

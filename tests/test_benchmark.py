@@ -478,6 +478,10 @@ def test_running_again_resumes_and_another_protocol_reuses_the_units_it_shares(t
         f"Wall time: {total:,.1f} minutes over 2 invocations"
         in (out / "report" / "BENCHMARK.md").read_text()
     )
+    # the second report was compared with the first, which it replaced: nothing moved
+    again = (out / "report" / "BENCHMARK.md").read_text()
+    assert "## Since the previous report" in again
+    assert "moved beyond their previous interval: none." in again
     fewer = Suite(TINY, TASKS, METHODS[:2], CHECK)  # methods may change: units are reused
     bench.benchmark(out / "runs", out / "fewer", workers=1, stream=None, suite=fewer)
     assert [p.stat().st_mtime_ns for p in units] == stamps

@@ -14,6 +14,7 @@ from okbc import figures
 from okbc._io import atomic_write_text
 from okbc.agents import LEARNERS
 from okbc.experiments.benchmark.aggregate import AGGREGATE_TASKS, aggregate
+from okbc.experiments.benchmark.changes import PREVIOUS, changes_section
 from okbc.experiments.benchmark.protocol import (
     CARTPOLE_CAP,
     COLLAPSE_FACTOR,
@@ -574,6 +575,12 @@ def write_report(
         figures.improvement_matrix(numbers, labels, fig_dir / "benchmark_improvement")
     check = sutton_barto_record(suite, blocks)
     spent = _learning_text(suite, learning_seconds)
+    changes = changes_section(  # read before this report's BENCHMARK.json replaces it
+        suite,
+        report_dir / PREVIOUS,
+        rows_by_task,
+        None if numbers is None else {m: v["iqm"] for m, v in numbers["methods"].items()},
+    )
     short = (
         [
             f"**This is the short benchmark** ({suite.budget} settings per method, "
@@ -632,6 +639,7 @@ def write_report(
         *(f"    - {m.title}: {setting_text(m.grid)}" for m in suite.methods),
         f"- **Development beyond the grid**: {DEVELOPMENT}.",
         f"- **Not run**: {NOT_RUN}.\n",
+        *changes,
         "## Ranking (area under the learning curve)\n",
         "![ranking](figures/benchmark_ranking.png)\n",
         "![learning curves](figures/benchmark_curves.png)\n",

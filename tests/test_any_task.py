@@ -80,6 +80,8 @@ def test_the_report_normalises_make_agent_between_random_and_the_best_reference(
     scores = [data["tasks"][t.key]["agents"]["make_agent"]["normalised"] for t in TASKS]
     assert data["met"] == [t.key for t, s in zip(TASKS, scores, strict=True) if s >= any_task.GOAL]
     assert f"on {len(data['met'])} of 2 tasks" in text
+    assert all(data["tasks"][t.key]["ends"]["ahead"] for t in TASKS)  # both have a scale
+    assert "across the 2 tasks with a scale its IQM normalised score is" in text
     for task, score in zip(TASKS, scores, strict=True):  # each miss named with its shortfall
         missed = f"{task.title} {score:.2f} ["
         assert (missed in text) == (score < any_task.GOAL)

@@ -188,13 +188,15 @@ def write_report(
     for t in suite.tasks:
         for key, row in numbers[t.key]["references"].items():
             row["chosen"] = chosen[t.key, key]["setting"]
-    scores = np.array([numbers[t.key]["agents"][MAKE_AGENT.key]["normalised"] for t in suite.tasks])
-    # where no tuned method beats random the scale is undefined: the goal is not met there
-    met = [
-        t.key
-        for t, s in zip(suite.tasks, scores, strict=True)
-        if s >= GOAL and numbers[t.key]["ends"]["ahead"]
-    ]
+    # The tasks with a scale (a tuned reference better than random): the goal, the IQM and the
+    # lowest score are theirs; elsewhere a score means nothing and the goal is not met.
+    score = {
+        t.key: numbers[t.key]["agents"][MAKE_AGENT.key]["normalised"]
+        for t in suite.tasks
+        if numbers[t.key]["ends"]["ahead"]
+    }
+    met = [key for key, value in score.items() if value >= GOAL]
+    scores = np.array(list(score.values()) or [np.nan])
     revision = source_revision()
     short = protocol != ANY_TASK_FULL
     lines = [
@@ -225,8 +227,9 @@ def write_report(
         "missing episodes count as the task's worst return.",
         "",
         f"**Result.** make_agent reaches the goal of {GOAL} (its mean normalised score) on "
-        f"{len(met)} of {len(scores)} tasks; across tasks its IQM normalised score is "
-        f"{iqm(scores):.2f}, its lowest {scores.min():.2f}." + _misses_text(suite, numbers, met),
+        f"{len(met)} of {len(suite.tasks)} tasks; across the {len(score)} tasks with a scale "
+        f"its IQM normalised score is {iqm(scores):.2f}, its lowest {scores.min():.2f}."
+        + _misses_text(suite, numbers, met),
         "",
         "| task | make_agent: return | normalised | best reference (its setting) | random |",
         "|---|---|---|---|---|",
@@ -290,7 +293,7 @@ def write_report(
         "protocol": dataclasses.asdict(protocol),
         "goal": GOAL,
         "met": met,
-        "iqm_normalised": float(iqm(scores)),
+        "iqm_normalised": float(iqm(scores)) if score else None,
         "tasks": numbers,
         "invocations": invocations,
     }

@@ -204,11 +204,27 @@ def test_the_result_names_every_miss_worst_first_with_its_shortfall():
 
 def test_a_task_no_tuned_method_beats_random_on_is_named_and_never_met():
     """With the best reference no better than random, 1 lies on random's wrong side: a score
-    there means nothing, so the task is named apart and not counted as met."""
+    there means nothing, so the task is named apart and not counted as met, even above 0.9."""
     suite = Suite(TINY, TASKS, METHODS, check=None, random_policy=bench.RANDOM_POLICY)
     numbers = {"puddles": agent(0.95, 0.9, 1.0), "cartpole_half": agent(1.2, 1.1, 1.3, False)}
-    text = any_task._misses_text(suite, numbers, met=["puddles"])
+    score, met = any_task.scaled_scores(suite, numbers)
+    assert score == {"puddles": 0.95} and met == ["puddles"]
+    text = any_task._misses_text(suite, numbers, met)
     assert text == (
         " No score is defined on tiny CartPole-v1, +0.5: no tuned reference does better than "
         "the random policy there, so the goal is not met."
+    )
+
+
+def test_with_no_task_scaled_the_result_says_so_and_gives_no_score():
+    suite = Suite(TINY, TASKS, METHODS, check=None, random_policy=bench.RANDOM_POLICY)
+    numbers = {
+        "puddles": agent(0.95, 0.9, 1.0, False),
+        "cartpole_half": agent(1.2, 1.1, 1.3, False),
+    }
+    score, met = any_task.scaled_scores(suite, numbers)
+    text = any_task._result_text(suite, numbers, score, met)
+    assert text.startswith(
+        "**Result.** make_agent reaches the goal of 0.9 (its mean normalised score) on 0 of 2 "
+        "tasks; no task has a scale. No score is defined on tiny Puddle World, tiny CartPole-v1"
     )

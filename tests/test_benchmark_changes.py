@@ -65,5 +65,7 @@ def test_a_crafted_or_truncated_previous_report_is_named_not_fatal(tmp_path):
     assert "Not compared:" in text and "row 0" in text and "rank (an integer)" in text
     crafted.write_text('{"rows": [')
     assert "Not compared:" in "\n".join(changes_section(SUITE, crafted, rows, None))
+    boolean = previous(tmp_path, [old_row("kc_sarsa", True, 141.0, [139.0, 143.0], True)])
+    assert "rank (an integer)" in "\n".join(changes_section(SUITE, boolean, rows, None))
     nan = previous(tmp_path, [old_row("kc_sarsa", 1, float("nan"), [139.0, 143.0], True)])
     assert "Not compared:" in "\n".join(changes_section(SUITE, nan, rows, None))

@@ -153,6 +153,33 @@ def _return_text(*scored: dict) -> list[str]:
     return [interval_text(s["mean"], s["ci"], digits) for s in scored]
 
 
+def scaled_scores(suite: Suite, numbers: dict) -> tuple[dict[str, float], list[str]]:
+    """make_agent's normalised score on each task with a scale (a tuned reference better than
+    random: elsewhere a score means nothing), and the tasks where it meets the goal: those
+    only, so a task without a scale is never met."""
+    score = {
+        t.key: numbers[t.key]["agents"][MAKE_AGENT.key]["normalised"]
+        for t in suite.tasks
+        if numbers[t.key]["ends"]["ahead"]
+    }
+    return score, [key for key, value in score.items() if value >= GOAL]
+
+
+def _result_text(suite: Suite, numbers: dict, score: dict[str, float], met: list[str]) -> str:
+    """The Result line, from :func:`scaled_scores`."""
+    text = f"**Result.** make_agent reaches the goal of {GOAL} (its mean normalised score) on "
+    text += f"{len(met)} of {len(suite.tasks)} tasks; "
+    if score:
+        values = np.array(list(score.values()))
+        text += (
+            f"across the {len(score)} tasks with a scale its IQM normalised score is "
+            f"{iqm(values):.2f}, its lowest {values.min():.2f}."
+        )
+    else:
+        text += "no task has a scale."
+    return text + _misses_text(suite, numbers, met)
+
+
 def _misses_text(suite: Suite, numbers: dict, met: list[str]) -> str:
     """Each task where make_agent misses the goal, by how much (worst first), and each whose
     scale is undefined (no tuned method beats random there)."""
@@ -188,15 +215,7 @@ def write_report(
     for t in suite.tasks:
         for key, row in numbers[t.key]["references"].items():
             row["chosen"] = chosen[t.key, key]["setting"]
-    # The tasks with a scale (a tuned reference better than random): the goal, the IQM and the
-    # lowest score are theirs; elsewhere a score means nothing and the goal is not met.
-    score = {
-        t.key: numbers[t.key]["agents"][MAKE_AGENT.key]["normalised"]
-        for t in suite.tasks
-        if numbers[t.key]["ends"]["ahead"]
-    }
-    met = [key for key, value in score.items() if value >= GOAL]
-    scores = np.array(list(score.values()) or [np.nan])
+    score, met = scaled_scores(suite, numbers)
     revision = source_revision()
     short = protocol != ANY_TASK_FULL
     lines = [
@@ -226,10 +245,7 @@ def write_report(
         "reference's; intervals are bootstrap 95% (BCa) over per-run means. A diverged run's "
         "missing episodes count as the task's worst return.",
         "",
-        f"**Result.** make_agent reaches the goal of {GOAL} (its mean normalised score) on "
-        f"{len(met)} of {len(suite.tasks)} tasks; across the {len(score)} tasks with a scale "
-        f"its IQM normalised score is {iqm(scores):.2f}, its lowest {scores.min():.2f}."
-        + _misses_text(suite, numbers, met),
+        _result_text(suite, numbers, score, met),
         "",
         "| task | make_agent: return | normalised | best reference (its setting) | random |",
         "|---|---|---|---|---|",
@@ -293,7 +309,7 @@ def write_report(
         "protocol": dataclasses.asdict(protocol),
         "goal": GOAL,
         "met": met,
-        "iqm_normalised": float(iqm(scores)) if score else None,
+        "iqm_normalised": float(iqm(np.array(list(score.values())))) if score else None,
         "tasks": numbers,
         "invocations": invocations,
     }

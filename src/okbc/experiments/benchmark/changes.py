@@ -40,6 +40,7 @@ def read_previous(path: Path) -> dict[str, Any]:
             and isinstance(r.get("task"), str)
             and isinstance(r.get("method"), str)
             and isinstance(r.get("rank"), int)
+            and not isinstance(r["rank"], bool)
             and _number(r.get("auc_mean"))
             and isinstance(r.get("auc_ci"), list)
             and len(r["auc_ci"]) == 2
@@ -95,10 +96,9 @@ def changes_section(
         tied_then = {m for m, r in old.items() if r["tied_with_best"]}
         shared = [r for r in rows if r["method"] in old]
         moved = [
-            f"{suite.method(r['method']).title} {old[r['method']]['auc_mean']:,.1f} → "
-            f"{r['auc_mean']:,.1f}"
-            for r in shared
-            if not old[r["method"]]["auc_ci"][0] <= r["auc_mean"] <= old[r["method"]]["auc_ci"][1]
+            f"{suite.method(r['method']).title} {then['auc_mean']:,.1f} → {r['auc_mean']:,.1f}"
+            for r, then in ((r, old[r["method"]]) for r in shared)
+            if not then["auc_ci"][0] <= r["auc_mean"] <= then["auc_ci"][1]
         ]
         added = [r["method"] for r in rows if r["method"] not in old]
         lines += [

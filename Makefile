@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: test reproduce results benchmark any-task online-basis sigma0 reports lint bench docs clean
+.PHONY: test reproduce results benchmark any-task online-basis sigma0 reports unpack pack lint bench docs clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -65,6 +65,20 @@ sigma0: $(VENV)/.installed-test
 
 # Every committed report, at one revision: the benchmark first, since ONLINE_BASIS reads it.
 reports: benchmark any-task online-basis results sigma0
+
+# The records behind the reports, committed: records/NAME holds results/NAME's finished units,
+# a part per `make pack`. `make unpack` restores them, after which `make benchmark` (or
+# any-task) finds those units done and resumes from there; `make pack` adds what results/ has
+# since (a long regeneration spans machines this way).
+RECORDS := benchmark-full
+unpack: $(VENV)/.installed-test
+	for name in $(RECORDS); do \
+		if [ -d records/$$name ]; then $(BIN)/okbc archive unpack records/$$name results/$$name || exit 1; fi; \
+	done
+pack: $(VENV)/.installed-test
+	for name in $(RECORDS); do \
+		if [ -d results/$$name ]; then $(BIN)/okbc archive pack results/$$name records/$$name || exit 1; fi; \
+	done
 
 lint: $(VENV)/.installed-test
 	$(BIN)/ruff check src tests benchmarks

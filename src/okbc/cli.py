@@ -217,6 +217,24 @@ def build_parser() -> argparse.ArgumentParser:
         help="delete every entry (the next run compiles everything again: minutes)",
     )
     cache.set_defaults(command=cmd_cache)
+
+    archive = commands.add_parser(
+        "archive",
+        help="a sweep's or benchmark's finished units as archives to commit or copy, and back",
+        description="pack adds a part to ARCHIVE holding the units of RESULTS that earlier "
+        "parts lack (a running command's folder may be packed: only finished units are read); "
+        "unpack restores every part into RESULTS, which the same sweep or benchmark command "
+        "then resumes from. Files RESULTS has are never replaced.",
+    )
+    action = archive.add_subparsers(title="actions", required=True, metavar="ACTION")
+    pack = action.add_parser("pack", help="add the new units of RESULTS to ARCHIVE")
+    pack.add_argument("results", type=Path, metavar="RESULTS")
+    pack.add_argument("archive", type=Path, metavar="ARCHIVE")
+    pack.set_defaults(command=cmd_archive_pack)
+    unpack = action.add_parser("unpack", help="restore ARCHIVE into RESULTS")
+    unpack.add_argument("archive", type=Path, metavar="ARCHIVE")
+    unpack.add_argument("results", type=Path, metavar="RESULTS")
+    unpack.set_defaults(command=cmd_archive_unpack)
     return parser
 
 
@@ -461,6 +479,34 @@ def cmd_cache(args: argparse.Namespace) -> int:
     if args.prune or args.clear:
         gone = files.stale + (files.in_use if args.clear else [])
         lines.append(f"deleted {amount(gone, compile_cache.remove(gone))}")
+    print("\n".join(lines))
+    return 0
+
+
+def cmd_archive_pack(args: argparse.Namespace) -> int:
+    from okbc.experiments import archive
+
+    part = archive.pack(args.results, args.archive)
+    if part is None:
+        print(f"{args.archive} already holds every finished unit of {args.results}")
+        return 0
+    units = sum(name.endswith(".json") and name.startswith("units/") for name in part.files)
+    size = part.path.stat().st_size / 2**20
+    print(f"{part.path}: {units:,} units, {len(part.files):,} files, {size:,.1f} MB")
+    return 0
+
+
+def cmd_archive_unpack(args: argparse.Namespace) -> int:
+    from okbc.experiments import archive
+
+    done = archive.unpack(args.archive, args.results)
+    lines = [f"{args.results}: {done.written:,} files restored, {done.kept:,} there already"]
+    if done.differing:
+        lines.append(
+            f"{len(done.differing):,} files differ from the archive's and were left as they "
+            f"are (the command that reads them checks each): {', '.join(done.differing[:5])}"
+            + (" ..." if len(done.differing) > 5 else "")
+        )
     print("\n".join(lines))
     return 0
 

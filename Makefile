@@ -70,7 +70,7 @@ reports: benchmark any-task online-basis results sigma0
 # a part per `make pack`. `make unpack` restores them, after which `make benchmark` (or
 # any-task) finds those units done and resumes from there; `make pack` adds what results/ has
 # since (a long regeneration spans machines this way).
-RECORDS := benchmark-full
+RECORDS := benchmark-full $(addprefix ablation-,$(ABLATIONS)) $(addprefix sigma0-,$(SIGMA0))
 unpack: $(VENV)/.installed-test
 	for name in $(RECORDS); do \
 		if [ -d records/$$name ]; then $(BIN)/okbc archive unpack records/$$name results/$$name || exit 1; fi; \

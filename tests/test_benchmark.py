@@ -5,9 +5,11 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import importlib.util
 import json
 import re
 import shlex
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +24,7 @@ from okbc.experiments import statistics
 from okbc.experiments.benchmark import Method, Protocol, Suite, Task
 from okbc.experiments.config import Experiment
 from okbc.experiments.statistics import conservative_bound, holm, interval_text
-from okbc.experiments.sweep import load_sweep
+from okbc.experiments.sweep import Sweep, load_sweep, run_sweep
 
 # Small bootstraps across tasks: what the tests check of the aggregate is its structure and
 # which method it ranks where, not its intervals' last digits (the full protocol's took 80%
@@ -787,3 +789,44 @@ def test_the_aggregates_statistics_are_rliables_own(shape):
     ours = aggregate._estimates({"m": x}, aggregate.iqm, 200)[1]["m"]
     theirs = aggregate._estimates({"m": x}, metrics.aggregate_iqm, 200)[1]["m"]
     np.testing.assert_allclose(ours, theirs, rtol=0, atol=1e-12)
+
+
+def _online_basis_report():
+    """docs/results/online_basis/report.py, the script that writes ONLINE_BASIS.md."""
+    path = Path(__file__).parents[1] / "docs" / "results" / "online_basis" / "report.py"
+    spec = importlib.util.spec_from_file_location("online_basis_report", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_online_basis_report_reads_this_benchmarks_json_and_units(tiny, tmp_path):
+    suite, out = tiny
+    docs, results = tmp_path / "docs", tmp_path / "results"
+    shutil.copytree(out / "report", docs)
+    results.mkdir()
+    (results / "benchmark-full").symlink_to(out / "runs", target_is_directory=True)
+    base = {
+        "task": "mountain_car", "basis": "optimistic_clustering",
+        "learner": "true_online_sarsa_lambda", "variant": "rlglue", "episodes": 4,
+        "seed": bench.TUNING_SEED, "settings": {"max_steps": 2000},
+    }  # fmt: skip
+    ablation = Sweep(base=base, points=[{"alpha": 0.25}, {"prior_mass": 0.0}], seeds=2)
+    run_sweep(ablation, results / "ablation-mountain_car", workers=1, stream=None)
+    path = _online_basis_report().main(docs, results, suite, ("mountain_car",))
+    text = path.read_text()
+    data = report(out)
+    # A verdict per goal task and method of the new basis, against every other family's best.
+    for task in ("tiny Mountain Car", "tiny Cart-Pole"):
+        assert f"**{task}, optimistic: goal" in text
+    rivals = {r["family"] for r in data["rows"] if r["family"] != bench.NEW_BASIS}
+    assert f"of the {len(rivals)} other families" in text
+    # The ablation's table: the design, then its one change against it.
+    assert "| the design |" in text and "| prior_mass = 0.0 |" in text
+    # The new basis's benchmark rows with their confirmation numbers, and both figures; its
+    # Mountain Car run relearned to the benchmark's own numbers (else the script raises).
+    oc = next(r for r in data["rows"] if r["method"] == "oc" and r["task"] == "mountain_car")
+    assert f"| tiny Mountain Car | {oc['rank']} | optimistic |" in text
+    assert "centres after 4 episodes (report run 0)" in text
+    for figure in ("online_basis_curves.png", "online_basis_mountain_car.png"):
+        assert (docs / "figures" / figure).exists()

@@ -29,7 +29,7 @@ from okbc.experiments.sweep import load_sweep_folder
 
 ROOT = Path(__file__).resolve().parents[3]
 DOCS = ROOT / "docs" / "results"
-BENCHMARK_FOLDER = ROOT / "results" / "benchmark-full"
+RESULTS = ROOT / "results"
 ABLATION_TASKS = ("mountain_car", "acrobot", "cartpole_rlglue_reward")
 DESIGN_TEXT = Path(__file__).with_name("design.md")
 # written by hand from this report's numbers, at the same revision
@@ -38,9 +38,9 @@ FINDINGS_TEXT = Path(__file__).with_name("findings.md")
 SHOWN_FAMILIES = (B.NEW_BASIS, "state_clustering", "fourier", "tile_coding")
 
 
-def ablation(task: B.Task) -> list[str]:
-    """The table of one task's ablation sweep: each point against the design (first point)."""
-    folder = ROOT / "results" / f"ablation-{task.key}"
+def ablation(task: B.Task, folder: Path) -> list[str]:
+    """The table of one task's ablation sweep (in ``folder``): each point against the design
+    (first point)."""
     sweep, rows = load_sweep_folder(folder)
     revision = json.loads((folder / "sweep.json").read_text())["source_revision"]
     # unit_scores lists the units in the sweep's order: each setting's seeds together
@@ -103,23 +103,23 @@ def benchmark_rows(data: dict, task_key: str) -> list[dict]:
     return sorted(picked, key=lambda r: r["rank"])
 
 
-def curves(data: dict, suite: B.Suite) -> None:
+def curves(data: dict, suite: B.Suite, benchmark_folder: Path, docs: Path) -> None:
     results = []
     for task in suite.tasks:
         if task.key == "cartpole":
             continue
         for row in benchmark_rows(data, task.key):
             exp = Experiment.from_dict(row["experiment"])
-            results.append(B.results_of(exp, BENCHMARK_FOLDER))
+            results.append(B.results_of(exp, benchmark_folder))
     figures.learning_curves(
         results,
-        DOCS / "figures" / "online_basis_curves",
+        docs / "figures" / "online_basis_curves",
         window=5,
         title="Optimistic state clustering against the best of its rivals (report seeds)",
     )
 
 
-def cluster_picture(data: dict, suite: B.Suite) -> str:
+def cluster_picture(data: dict, suite: B.Suite, benchmark_folder: Path, docs: Path) -> str:
     """Learn report run 0 of the new basis's Mountain Car row with its defaults again and draw
     its centres."""
     row = next(
@@ -130,13 +130,13 @@ def cluster_picture(data: dict, suite: B.Suite) -> str:
     exp = Experiment.from_dict(row["experiment"])
     agent = exp.build(0)
     steps = agent.learn(episodes=exp.episodes)["steps"]
-    expected = B.results_of(exp, BENCHMARK_FOLDER).steps[0]
+    expected = B.results_of(exp, benchmark_folder).steps[0]
     if not np.array_equal(steps, expected):
         raise RuntimeError("the relearned run differs from the benchmark's: is the code the same?")
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "agent.npz"
         agent.save(path)
-        figures.mountain_car_clusters(path, DOCS / "figures" / "online_basis_mountain_car")
+        figures.mountain_car_clusters(path, docs / "figures" / "online_basis_mountain_car")
     return f"{agent.basis.n_centres} centres after {exp.episodes} episodes (report run 0)"
 
 
@@ -154,7 +154,7 @@ def verdict_lines(data: dict, suite: B.Suite) -> list[str]:
         dict.fromkeys(v["method"] for v in verdicts["comparisons"]),
         key=lambda m: suite.method(m).tuned,
     )
-    for task_key in B.GOAL_TASKS:
+    for task_key in (t.key for t in suite.tasks if t.key in B.GOAL_TASKS):
         for method in methods:
             mine = [
                 v
@@ -195,9 +195,18 @@ def verdict_lines(data: dict, suite: B.Suite) -> list[str]:
     return [*lines, "", *B.new_basis_section(suite, verdicts)[1:]]
 
 
-def main() -> int:
-    data = json.loads((DOCS / "BENCHMARK.json").read_text())
-    suite = B.Suite(B.FULL)
+def main(
+    docs: Path = DOCS,
+    results: Path = RESULTS,
+    suite: B.Suite | None = None,
+    ablation_tasks: tuple[str, ...] = ABLATION_TASKS,
+) -> Path:
+    """Write ``docs``/ONLINE_BASIS.md from ``docs``/BENCHMARK.json, the benchmark's units
+    (``results``/benchmark-full) and the ablation sweeps (``results``/ablation-TASK);
+    ``suite``: the benchmark's (default: the full one)."""
+    data = json.loads((docs / "BENCHMARK.json").read_text())
+    suite = suite or B.Suite(B.FULL)
+    benchmark_folder = results / "benchmark-full"
     lines = [
         "# okbc's online basis: optimistic state clustering\n",
         f"Written by `docs/results/online_basis/report.py` at revision `{source_revision()}` "
@@ -216,8 +225,8 @@ def main() -> int:
         "task), on the benchmark's ten tuning runs (seeds spawned from 1000, never reported); "
         "ten runs detect only large effects, so *not shown different* is not *no effect*.\n",
     ]
-    for key in ABLATION_TASKS:
-        lines += ablation(suite.task(key))
+    for key in ablation_tasks:
+        lines += ablation(suite.task(key), results / f"ablation-{key}")
     lines += [
         "## In the benchmark (report and confirmation seeds)\n",
         "Optimistic state clustering's rows, with its defaults and tuned, and the best state "
@@ -237,18 +246,19 @@ def main() -> int:
                 f"{interval_text(r['confirmation']['auc_mean'], r['confirmation']['auc_ci'])} | "
                 f"{B.setting_text(r['chosen'])} |"
             )
-    curves(data, suite)
-    picture = cluster_picture(data, suite)
+    curves(data, suite, benchmark_folder, docs)
+    picture = cluster_picture(data, suite, benchmark_folder, docs)
     lines += [
         "",
         "![learning curves](figures/online_basis_curves.png)\n",
         f"Mountain Car, its defaults: {picture}; greedy policy behind, 1-σ ellipses.\n",
         "![centres](figures/online_basis_mountain_car.png)\n",
     ]
-    (DOCS / "ONLINE_BASIS.md").write_text("\n".join(lines) + "\n")
-    print(DOCS / "ONLINE_BASIS.md")
-    return 0
+    path = docs / "ONLINE_BASIS.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    print(main())
+    sys.exit(0)

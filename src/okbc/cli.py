@@ -228,12 +228,28 @@ def build_parser() -> argparse.ArgumentParser:
     )
     action = archive.add_subparsers(title="actions", required=True, metavar="ACTION")
     pack = action.add_parser("pack", help="add the new units of RESULTS to ARCHIVE")
-    pack.add_argument("results", type=Path, metavar="RESULTS")
-    pack.add_argument("archive", type=Path, metavar="ARCHIVE")
+    pack.add_argument(
+        "results", type=Path, metavar="RESULTS", help="a sweep's or benchmark's results folder"
+    )
+    pack.add_argument(
+        "archive",
+        type=Path,
+        metavar="ARCHIVE",
+        help="a folder of archive parts (part-001.tar.xz and its manifest, ...)",
+    )
+    _quiet(pack)
     pack.set_defaults(command=cmd_archive_pack)
     unpack = action.add_parser("unpack", help="restore ARCHIVE into RESULTS")
-    unpack.add_argument("archive", type=Path, metavar="ARCHIVE")
-    unpack.add_argument("results", type=Path, metavar="RESULTS")
+    unpack.add_argument(
+        "archive",
+        type=Path,
+        metavar="ARCHIVE",
+        help="a folder of archive parts (part-001.tar.xz and its manifest, ...)",
+    )
+    unpack.add_argument(
+        "results", type=Path, metavar="RESULTS", help="a sweep's or benchmark's results folder"
+    )
+    _quiet(unpack)
     unpack.set_defaults(command=cmd_archive_unpack)
     return parser
 
@@ -486,7 +502,7 @@ def cmd_cache(args: argparse.Namespace) -> int:
 def cmd_archive_pack(args: argparse.Namespace) -> int:
     from okbc.experiments import archive
 
-    part = archive.pack(args.results, args.archive)
+    part = archive.pack(args.results, args.archive, _stream(args))
     if part is None:
         print(f"{args.archive} already holds every finished unit of {args.results}")
         return 0
@@ -499,7 +515,7 @@ def cmd_archive_pack(args: argparse.Namespace) -> int:
 def cmd_archive_unpack(args: argparse.Namespace) -> int:
     from okbc.experiments import archive
 
-    done = archive.unpack(args.archive, args.results)
+    done = archive.unpack(args.archive, args.results, _stream(args))
     lines = [f"{args.results}: {done.written:,} files restored, {done.kept:,} there already"]
     if done.differing:
         lines.append(

@@ -21,6 +21,7 @@ import hashlib
 import io
 import json
 import re
+import sys
 import tarfile
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -33,6 +34,7 @@ from okbc._io import (
     read_json,
     remove_stale_temporaries,
 )
+from okbc.experiments.progress import say
 from okbc.experiments.runner import hold_folders
 
 FORMAT = 1
@@ -130,10 +132,11 @@ def _sealed_units(folder: Path) -> Iterator[tuple[str, bytes]]:
             yield name, seal_bytes
 
 
-def pack(folder: Path, archive: Path) -> Part | None:
+def pack(folder: Path, archive: Path, stream=sys.stderr) -> Part | None:
     """Add a part to ``archive`` holding what ``folder`` has that the earlier parts lack (its
     sealed units, its own files as they are now); None if there is nothing new. ``folder``
-    may be in use: only finished units are read."""
+    may be in use: only finished units are read. ``stream``: where progress goes (None:
+    nowhere)."""
     folder, archive = Path(folder), Path(archive)
     if not any((folder / name).is_file() for name in FOLDER_NAMES[:2]):
         raise ValueError(
@@ -154,6 +157,8 @@ def pack(folder: Path, archive: Path) -> Part | None:
     if not new:
         return None
     path = archive / f"part-{len(earlier) + 1:03d}.tar.xz"
+    size = sum(len(data) for data in new.values())
+    say(stream, f"{path}: compressing {len(new):,} files ({size / 2**20:,.1f} MB)")
     # A unit's seal after its records, as the runner writes them: an unpack cut short leaves
     # records without a seal, which are run again.
     names = sorted(new, key=lambda n: (n.endswith(".json") and n.startswith("units/"), n))
@@ -214,16 +219,18 @@ class Unpacked:
     differing: list[str]  # files the folder holds otherwise: left as they are
 
 
-def unpack(archive: Path, folder: Path) -> Unpacked:
+def unpack(archive: Path, folder: Path, stream=sys.stderr) -> Unpacked:
     """Restore ``archive`` into ``folder``: every part checked first, then each file the
     folder lacks written (a later part's over an earlier's); the folder's own files are never
-    replaced. Holds the folder, as a command writing results there does."""
+    replaced. Holds the folder, as a command writing results there does. ``stream``: where
+    progress goes (None: nowhere)."""
     archive, folder = Path(archive), Path(folder)
     found = parts(archive)
     if not found:
         raise ValueError(f"{archive} holds no okbc archive (part-001.tar.xz and its manifest)")
     final: dict[str, bytes] = {}
     for part in found:
+        say(stream, f"{part.path}: checking {len(part.files):,} files")
         final.update(_contents(part))
     written, kept, differing = 0, 0, []
     with hold_folders([folder]):

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import io
 import json
+import shutil
 import tarfile
 from pathlib import Path
 
@@ -48,6 +49,7 @@ def test_a_sweep_resumes_from_an_unpacked_archive_with_nothing_to_run(swept, tmp
     restored = tmp_path / "restored"
     done = archive.unpack(tmp_path / "archive", restored)
     assert (done.written, done.kept, done.differing) == (len(part.files), 0, [])
+    assert (done.units, done.other_code) == (len(SWEEP.units()), 0)
     before = files_of(swept)
     assert {n: b for n, b in files_of(restored).items() if n in before} == {
         n: b for n, b in before.items() if n != "summary.csv"
@@ -75,6 +77,22 @@ def test_a_second_part_holds_only_what_is_new_and_an_unfinished_unit_is_left_out
     done = archive.unpack(tmp_path / "a", tmp_path / "again")
     assert (tmp_path / "again" / "invocations.json").read_text() == "[]\n"
     assert done.written == len(archive.parts(tmp_path / "a")[0].files) + 1
+
+
+def test_unpack_counts_the_units_this_okbc_would_run_again(swept, tmp_path, capsys):
+    folder = tmp_path / "folder"
+    shutil.copytree(swept, folder)
+    seal_path = sorted((folder / "units").glob("*.json"))[0]
+    seal = json.loads(seal_path.read_text())
+    seal["code"] = "0" * 16  # as another version of okbc would have sealed it
+    seal_path.write_text(json.dumps(seal))
+    archive.pack(folder, tmp_path / "a", stream=None)
+    done = archive.unpack(tmp_path / "a", tmp_path / "restored", stream=None)
+    assert (done.units, done.other_code) == (len(SWEEP.units()), 1)
+    states = [unit_state(tmp_path / "restored", u) for u in SWEEP.units()]
+    assert sorted(states) == ["done"] * 3 + ["stale"]
+    assert main(["archive", "unpack", "--quiet", str(tmp_path / "a"), str(tmp_path / "b")]) == 0
+    assert "1 of its 4 units were made by other okbc code" in capsys.readouterr().out
 
 
 def test_unpack_never_replaces_a_file_the_folder_has(swept, tmp_path):

@@ -517,6 +517,12 @@ def cmd_archive_unpack(args: argparse.Namespace) -> int:
 
     done = archive.unpack(args.archive, args.results, _stream(args))
     lines = [f"{args.results}: {done.written:,} files restored, {done.kept:,} there already"]
+    if done.other_code:
+        lines.append(
+            f"{done.other_code:,} of its {done.units:,} units were made by other okbc code "
+            "(another version, or edited learning code): the command that reads them will run "
+            "them again"
+        )
     if done.differing:
         lines.append(
             f"{len(done.differing):,} files differ from the archive's and were left as they "

@@ -34,6 +34,7 @@ from okbc._io import (
     read_json,
     remove_stale_temporaries,
 )
+from okbc.experiments.config import Experiment
 from okbc.experiments.progress import say
 from okbc.experiments.runner import hold_folders
 
@@ -217,6 +218,28 @@ class Unpacked:
     written: int  # files written into the folder
     kept: int  # files the folder had already, as the archive holds them
     differing: list[str]  # files the folder holds otherwise: left as they are
+    units: int  # units in the archive
+    other_code: int  # of those, made by other okbc code (or unreadable): they will run again
+
+
+def _made_by_other_code(seals: list[bytes]) -> int:
+    """How many of these unit seals name code other than this okbc's for their experiment
+    (what a sweep or benchmark would run again)."""
+    codes: dict[str, str | None] = {}
+    other = 0
+    for data in seals:
+        try:
+            seal = json.loads(data)
+            key = json.dumps(seal["experiment"], sort_keys=True)
+            if key not in codes:
+                try:
+                    codes[key] = Experiment.from_dict(seal["experiment"]).learning_code()
+                except (ValueError, TypeError, KeyError):
+                    codes[key] = None  # not an experiment this okbc can build
+            other += codes[key] is None or seal.get("code") != codes[key]
+        except (ValueError, TypeError, KeyError):
+            other += 1
+    return other
 
 
 def unpack(archive: Path, folder: Path, stream=sys.stderr) -> Unpacked:
@@ -251,4 +274,7 @@ def unpack(archive: Path, folder: Path, stream=sys.stderr) -> Unpacked:
             with atomic_open(path, "wb") as f:
                 f.write(final[name])
             written += 1
-    return Unpacked(written, kept, differing)
+    seals = [
+        data for name, data in final.items() if name.startswith("units/") and name.endswith(".json")
+    ]
+    return Unpacked(written, kept, differing, len(seals), _made_by_other_code(seals))

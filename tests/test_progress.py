@@ -145,3 +145,33 @@ def test_states_outside_the_bounds_are_warned_of_once_naming_the_dimension(path)
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # the task's own bounds: never left
         SarsaLambda(gym.make("okbc/MountainCar-RLGlue-v0", max_steps=300), TileCoding()).learn(3)
+
+
+class AtTheWall(gym.Env):
+    """A 1-d task that stays at its lower bound, observed in float32 (as Gymnasium's Mountain
+    Car at its wall: -1.2000000477 for -1.2), or ``beyond`` it."""
+
+    observation_space = gym.spaces.Box(-1.2, 0.5, (1,), dtype=np.float32)
+    action_space = gym.spaces.Discrete(2)
+
+    def __init__(self, beyond: float = 0.0):
+        self.x = np.array([-1.2 - beyond], dtype=np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.t = 0
+        return self.x.copy(), {}
+
+    def step(self, action):
+        self.t += 1
+        return self.x.copy(), -1.0, self.t >= 5, False, {}
+
+
+def test_a_float32_observation_of_a_bound_is_not_outside_it():
+    bounds = [(-1.2, 0.5)]  # float64: float32's -1.2 lies 4.8e-8 beyond it
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        SarsaLambda(AtTheWall(), RBF(n_centers=3, state_bounds=bounds), seed=0).learn(3)
+    agent = SarsaLambda(AtTheWall(beyond=1e-4), RBF(n_centers=3, state_bounds=bounds), seed=0)
+    with pytest.warns(RuntimeWarning, match=r"\[0\] \(bounds \[\(-1.2, 0.5\)\]; scaled"):
+        agent.learn(3)

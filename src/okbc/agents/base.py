@@ -94,6 +94,8 @@ def resolve_normalize_alpha(normalize_alpha: bool | None, basis: Basis) -> bool:
 RUNNING_PRIOR = "max_return"  # the highest return-to-go seen (gamma = 1)
 RMAX_PRIOR = "max_reward"  # R-max's bound from the highest reward seen (gamma < 1)
 RUNNING_PRIORS = (RUNNING_PRIOR, RMAX_PRIOR)
+# float32's relative rounding: how far a float32 observation of a bound may lie beyond it
+FLOAT32_EPS = float(np.finfo(np.float32).eps)
 
 
 def resolve_prior_value(prior_value: float | str, gamma: float) -> float | str:
@@ -414,13 +416,21 @@ class LinearAgent:
 
     def _warn_of_bounds(self, record) -> None:
         """Warn, once, that states left the bounds the basis scales by (features there are
-        extrapolated or clipped: a basis with the wrong bounds learns little)."""
+        extrapolated or clipped: a basis with the wrong bounds learns little). A state at a
+        bound as float32 rounds it (Gymnasium's Mountain Car at its wall: -1.2000000477
+        against -1.2) is not outside."""
         if record["outside_dims"] == 0 or self._bounds_warned or self.basis.bounds_are_units:
             return
-        self._bounds_warned = True
         b, mask = self.basis, int(record["outside_dims"])
         dims = [i for i in range(b.n_dims) if mask >> min(i, 62) & 1]
-        bounds = [(float(b.lo[i]), float(b.lo[i] + b.span[i])) for i in dims[:4]]
+        # float32's rounding of either bound of a flagged dimension, scaled as the states are
+        rounding = max(
+            FLOAT32_EPS * max(abs(b.lo[i]), abs(b.lo[i] + b.span[i])) / b.span[i] for i in dims
+        )
+        if -rounding <= record["lowest"] and record["highest"] <= 1.0 + rounding:
+            return
+        self._bounds_warned = True
+        bounds = [(float(f"{b.lo[i]:.6g}"), float(f"{b.lo[i] + b.span[i]:.6g}")) for i in dims[:4]]
         warn(
             f"states of episode {self.episodes_done} left the bounds the basis scales by in "
             f"dimension(s) {dims} (bounds {bounds}; scaled to [0, 1] they reached "

@@ -245,11 +245,14 @@ def _rewrite_meta(path, change):
         ("max_return", "NaN", "current_prior must be a finite number"),
         ("max_return", "1e999", "current_prior must be a finite number"),
         ("max_return", "high", "current_prior must be a finite number"),
+        ("max_return", -3.5, r"current_prior=-3.5 is below 0; a running prior"),
+        ("max_reward", -1, r"current_prior=-1 is below 0; a running prior"),
         (-2.0, 5.0, r"current_prior=5.0 differs from the fixed prior_value=-2.0"),
     ],
 )
 def test_a_crafted_current_prior_is_refused(tmp_path, prior, value, message):
-    agent = SarsaLambda(puddles(), OptimisticClustering(), prior_value=prior, seed=3)
+    gamma = 0.99 if prior == "max_reward" else 1.0  # R-max's bound needs a discount
+    agent = SarsaLambda(puddles(), OptimisticClustering(), prior_value=prior, gamma=gamma, seed=3)
     agent.learn(1)
     path = agent.save(tmp_path / "agent")
 

@@ -49,7 +49,7 @@ Layout = dict[str, tuple[tuple[int, ...], np.dtype]]
 def current_prior(meta: dict, prior_value: float | str, path: Path) -> float:
     """The prior a saved agent learns with next (meta's ``current_prior``; a file written
     before priors existed learned with its fixed prior, 0): a finite number, equal to a fixed
-    ``prior_value``."""
+    ``prior_value``, or at least 0 for a running one (it starts at 0 and only rises)."""
     fixed = None if isinstance(prior_value, str) else prior_value
     value = meta.get("current_prior", 0.0 if fixed is None else fixed)
     if not isinstance(value, int | float) or isinstance(value, bool) or not np.isfinite(value):
@@ -59,6 +59,11 @@ def current_prior(meta: dict, prior_value: float | str, path: Path) -> float:
     if fixed is not None and value != fixed:
         raise AgentFileError(
             f"{path}: meta current_prior={value!r} differs from the fixed prior_value={fixed!r}"
+        )
+    if fixed is None and value < 0:
+        raise AgentFileError(
+            f"{path}: meta current_prior={value!r} is below 0; a running prior "
+            f"({prior_value!r}) starts at 0 and only rises"
         )
     return float(value)
 

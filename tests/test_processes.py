@@ -3,6 +3,7 @@ cleanly and at once, with one worker or two, for runs and sweeps."""
 
 from __future__ import annotations
 
+import ast
 import contextlib
 import os
 import signal
@@ -15,6 +16,7 @@ from pathlib import Path
 
 import pytest
 
+import okbc
 from okbc.experiments import _pool
 
 OKBC = [sys.executable, "-m", "okbc.cli"]
@@ -159,3 +161,22 @@ def test_ctrl_c_while_waiting_on_many_futures_leaves_none_locked(attempt, ctrl_c
             gate.set()
     assert not stuck, f"{len(stuck)} futures' locks left taken"
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # put back
+
+
+def test_every_pool_loop_waits_through_wait_any():
+    """A loop over futures that calls ``concurrent.futures.wait`` itself can be interrupted
+    while holding a future's lock (above); only ``_pool.wait_any`` may call it."""
+    package = Path(okbc.__file__).parent
+    callers = []
+    for path in sorted(package.rglob("*.py")):
+        if path.name == "_pool.py" and path.parent.name == "experiments":
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom) and node.module == "concurrent.futures":
+                if any(alias.name == "wait" for alias in node.names):
+                    callers.append(str(path.relative_to(package)))
+            elif isinstance(node, ast.Attribute) and node.attr == "wait":
+                value = node.value
+                if isinstance(value, ast.Attribute) and value.attr == "futures":
+                    callers.append(str(path.relative_to(package)))
+    assert callers == []

@@ -32,7 +32,6 @@ import os
 import subprocess
 import sys
 from collections.abc import Callable, Iterator
-from concurrent.futures import FIRST_COMPLETED, wait
 from pathlib import Path
 
 import filelock
@@ -438,7 +437,8 @@ def _run_in_pool(pending: list[tuple[Experiment, Path, int]], workers: int, prog
             for exp, out, run in pending
         }
         while futures:
-            finished, futures = wait(futures, timeout=0.5, return_when=FIRST_COMPLETED)
+            finished = _pool.wait_any(futures, timeout=0.5)  # a Ctrl-C leaves no lock taken
+            futures -= finished
             drain(pool.progress_queue, progress)
             for future in finished:
                 future.result()  # a failed run raises here, with the worker's error

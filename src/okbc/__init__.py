@@ -7,15 +7,21 @@ agents (:func:`okbc.agents.evaluation.evaluate_policy`). ``okbc.make_agent(env, 
 recommended agent for any task, with no setting (:mod:`okbc.agents.recommended`).
 """
 
-from okbc.envs import register_envs
+import importlib
+
+from okbc._registry import register_envs
 
 __version__ = "0.1.0"
 
 register_envs()
 
+# Imported on first use: ``import okbc`` (which registers the tasks by name) loads no numba.
+SUBPACKAGES = ("agents", "bases", "envs", "experiments", "figures", "validation")
+
 
 def __getattr__(name: str):
-    # Imported on first use: ``import okbc`` (which registers the tasks) stays light.
+    if name in SUBPACKAGES:
+        return importlib.import_module(f"okbc.{name}")
     if name == "evaluate_policy":
         from okbc.agents.evaluation import evaluate_policy
 

@@ -11,8 +11,9 @@ from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parent
 # The modules whose code decides a run's numbers: the tasks, bases and learners, their random
-# generator, vectorised functions and compilation, the checks of their settings, and how an
-# experiment builds, seeds and runs them. A result made by other versions of these is not reused.
+# generator, vectorised functions and compilation, the registries that name them, the checks of
+# their settings, and how an experiment builds, seeds and runs them. A result made by other
+# versions of these is not reused.
 LEARNING_CODE = (
     "envs",
     "bases",
@@ -20,6 +21,7 @@ LEARNING_CODE = (
     "_rng.py",
     "_vecmath.py",
     "_jit.py",
+    "_registry.py",
     "validation.py",
     "experiments/config.py",
     "experiments/runner.py",

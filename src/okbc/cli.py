@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import errno
 import inspect
 import re
 import sys
 from pathlib import Path
-from typing import TextIO
+from typing import TYPE_CHECKING, TextIO
 
 import numpy as np
 from gymnasium.error import Error as GymnasiumError
@@ -17,23 +16,25 @@ from gymnasium.error import Error as GymnasiumError
 # Only what parsing needs is imported here; each command imports the rest (scipy, matplotlib,
 # the runner), so that `okbc --help` and argument errors answer at once.
 from okbc._io import DisplayStream, read_toml
-from okbc.agents import LEARNERS
-from okbc.bases import BASES
-from okbc.envs import ENV_IDS, RLGLUE_MAX_STEPS, TASKS, VARIANTS
-from okbc.experiments.config import (
+from okbc._registry import (
     AUTO,
+    BASES,
     DEFAULT_LEARNER,
-    TIME_LIMIT,
-    TIME_LIMIT_HELP,
-    Experiment,
-    parameters,
-    parse_assignments,
+    ENV_IDS,
+    LEARNERS,
+    RLGLUE_MAX_STEPS,
+    TASKS,
+    VARIANTS,
 )
 from okbc.validation import check_int
 
+if TYPE_CHECKING:
+    from okbc.experiments.config import Experiment
+
 SUITES = ("benchmark", "any-task")  # okbc benchmark --suite
-# The experiment's fields that a config file or a flag may set (settings go in [settings]).
-EXPERIMENT_KEYS = tuple(f.name for f in dataclasses.fields(Experiment) if f.name != "settings")
+# The experiment's fields that a config file or a flag may set (settings go in [settings]):
+# Experiment's, less settings (tested; named here so that parsing imports no learner).
+EXPERIMENT_KEYS = ("task", "basis", "learner", "variant", "episodes", "runs", "seed", "label")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -281,6 +282,8 @@ def _stream(args: argparse.Namespace) -> TextIO | None:
 
 
 def experiment_from_args(args: argparse.Namespace) -> Experiment:
+    from okbc.experiments.config import Experiment, parse_assignments
+
     config: dict = {}
     if args.config is not None:
         config = read_toml(args.config)
@@ -440,6 +443,8 @@ def parameter_docs(cls) -> dict[str, str]:
 
 
 def _describe_parameters(cls) -> list[str]:
+    from okbc.experiments.config import TIME_LIMIT, TIME_LIMIT_HELP, parameters
+
     docs = {TIME_LIMIT: TIME_LIMIT_HELP, **parameter_docs(cls)}
     lines = []
     for name, default in parameters(cls).items():

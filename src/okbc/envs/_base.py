@@ -32,10 +32,10 @@ from gymnasium.envs.classic_control.utils import maybe_parse_reset_bounds
 from numba import float64, types
 
 from okbc._jit import njit
+from okbc._registry import VARIANTS
 from okbc.validation import check_bool, check_in_range, check_int
 
 # Gymnasium's task exactly, the RL-Library task the paper ran, or a task of okbc's own.
-VARIANTS = ("gymnasium", "rlglue", "okbc")
 
 # Gymnasium squares numpy float64 scalars with ``x**2``, which calls the C library's pow(); that
 # is not always x * x (it differs in the last bit for some x). numba and LLVM turn any pow(x, 2)

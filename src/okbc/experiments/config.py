@@ -20,6 +20,7 @@ import gymnasium as gym
 import numpy as np
 
 from okbc._io import NestingError, check_depth, parse_json
+from okbc._registry import AUTO, DEFAULT_LEARNER
 from okbc._source import learning_code
 from okbc.agents import LEARNERS, LinearAgent
 from okbc.agents.base import NOT_SETTINGS
@@ -33,7 +34,6 @@ _NOT_TASK_OR_BASIS_SETTINGS = frozenset({"self", "variant", "render_mode"})
 OWNERS = ("task", "basis", "learner", "agent")
 # basis="auto"'s one setting, for the any-task report's ablation only: make_agent has none.
 ABLATION = "ablation"
-DEFAULT_LEARNER = "sarsa_lambda"
 # A task setting that is not a constructor argument: the TimeLimit of the registered id
 # (gymnasium.make's max_episode_steps). None keeps the id's own: 200 for okbc/MountainCar-v0,
 # 500 for CartPole-v1 and Acrobot-v1, none for the RL-Glue ids (their max_steps caps them).
@@ -44,9 +44,6 @@ TIME_LIMIT_HELP = "TimeLimit of the registered id in steps; None keeps the id's 
 # several experiments (other seeds, other folders).
 MAX_RUNS = 10_000
 MAX_EPISODES = 100_000
-# The basis that means okbc.make_agent's agent: optimistic state clustering and SARSA(lambda)
-# with settings it derives from the task alone.
-AUTO = "auto"
 # The variant of an experiment on a Gymnasium id that is not okbc's (it has none).
 NO_VARIANT = ""
 

@@ -4,6 +4,9 @@
 from __future__ import annotations
 
 import io
+import signal
+import subprocess
+import sys
 
 import gymnasium as gym
 import pytest
@@ -86,3 +89,15 @@ def test_an_env_missing_its_extra_is_one_line_naming_it_and_writes_nothing(tmp_p
     err = capsys.readouterr().err
     assert err == f"okbc: error: DependencyNotInstalled: {MISSING}\n"
     assert not (tmp_path / "r").exists()
+
+
+def test_a_reader_that_stops_early_gets_no_error():
+    """`okbc info | head -1`: the pipe closes before okbc has written everything (here before
+    it writes anything: it takes a good part of a second to start)."""
+    okbc = subprocess.Popen(
+        [sys.executable, "-m", "okbc.cli", "info"], stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
+    okbc.stdout.close()
+    stderr = okbc.stderr.read().decode()
+    assert okbc.wait(timeout=60) == 128 + signal.SIGPIPE
+    assert stderr == ""

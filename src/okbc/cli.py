@@ -5,7 +5,9 @@ from __future__ import annotations
 import argparse
 import errno
 import inspect
+import os
 import re
+import signal
 import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, TextIO
@@ -42,6 +44,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.command(args)
+    except BrokenPipeError:  # `okbc info | head`: the reader has what it wanted
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # for the exit's flush
+        return 128 + signal.SIGPIPE
     except OSError as exc:
         full = exc.errno in (errno.ENOSPC, errno.EDQUOT)
         parser.exit(2, f"okbc: error: {exc}\n" + (DISK_FULL if full else ""))

@@ -516,7 +516,7 @@ def cmd_archive_pack(args: argparse.Namespace) -> int:
     if part is None:
         print(f"{args.archive} already holds every finished unit of {args.results}")
         return 0
-    units = sum(name.endswith(".json") and name.startswith("units/") for name in part.files)
+    units = sum(archive.is_seal(name) for name in part.files)
     size = part.path.stat().st_size / 2**20
     print(f"{part.path}: {units:,} units, {len(part.files):,} files, {size:,.1f} MB")
     return 0

@@ -110,6 +110,17 @@ def _read_manifest(path: Path) -> Part:
     return Part(path, files, manifest["archive_sha256"])
 
 
+def is_seal(name: str) -> bool:
+    """Whether the results folder's file ``name`` is a unit's seal (its JSON)."""
+    return name.startswith("units/") and name.endswith(".json")
+
+
+def _in_write_order(names) -> list[str]:
+    """Every seal after every record, as the runner writes a unit: a write cut short leaves
+    records without a seal, which are run again."""
+    return sorted(names, key=lambda name: (is_seal(name), name))
+
+
 def _is_digest(value: object) -> bool:
     return isinstance(value, str) and re.fullmatch(r"[0-9a-f]{64}", value) is not None
 
@@ -160,9 +171,7 @@ def pack(folder: Path, archive: Path, stream=sys.stderr) -> Part | None:
     path = archive / f"part-{len(earlier) + 1:03d}.tar.xz"
     size = sum(len(data) for data in new.values())
     say(stream, f"{path}: compressing {len(new):,} files ({size / 2**20:,.1f} MB)")
-    # A unit's seal after its records, as the runner writes them: an unpack cut short leaves
-    # records without a seal, which are run again.
-    names = sorted(new, key=lambda n: (n.endswith(".json") and n.startswith("units/"), n))
+    names = _in_write_order(new)
     buffer = io.BytesIO()
     with tarfile.open(fileobj=buffer, mode="w:xz", preset=9) as tar:
         for name in names:
@@ -259,8 +268,7 @@ def unpack(archive: Path, folder: Path, stream=sys.stderr) -> Unpacked:
     with hold_folders([folder]):
         (folder / "units").mkdir(exist_ok=True)
         remove_stale_temporaries(folder / "units")
-        names = sorted(final, key=lambda n: (n.endswith(".json") and n.startswith("units/"), n))
-        for name in names:
+        for name in _in_write_order(final):
             path = folder / name
             if path.exists() or path.is_symlink():
                 try:
@@ -274,7 +282,5 @@ def unpack(archive: Path, folder: Path, stream=sys.stderr) -> Unpacked:
             with atomic_open(path, "wb") as f:
                 f.write(final[name])
             written += 1
-    seals = [
-        data for name, data in final.items() if name.startswith("units/") and name.endswith(".json")
-    ]
+    seals = [data for name, data in final.items() if is_seal(name)]
     return Unpacked(written, kept, differing, len(seals), _made_by_other_code(seals))

@@ -17,8 +17,12 @@ With ``--registry``, this tree alone: every basis x learner's episode on both pa
 task's functions compiled into an empty cache, one basis per process over ``--workers``
 processes: what a test suite that runs every combination pays for compiling (wall and CPU).
 
+With ``--breakdown``, this tree alone: the cold first run in a new process, numba's compile
+events recorded: where its seconds go (each compiled function's own time, its callees' apart).
+
     python benchmarks/compile.py [--baseline REV] [--rounds N]
     python benchmarks/compile.py --registry [--workers N]
+    python benchmarks/compile.py --breakdown
 
 The baseline is checked out with ``git worktree`` into a temporary folder, this tree's sources
 copied beside it (the edit is made to the copies), and both are imported through
@@ -28,6 +32,7 @@ copied beside it (the edit is made to the copies), and both are imported through
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import resource
 import shutil
@@ -108,13 +113,59 @@ def registry(workers: int) -> None:
           f"{wall:.0f} s wall, {cpu.ru_utime + cpu.ru_stime:.0f} s CPU")  # fmt: skip
 
 
+# Run in the measured process: numba's "numba:compile" events nest (a function's compile
+# includes its callees'), so each function's own time is its time less its direct callees'.
+BREAKDOWN = """
+import json, sys, time
+from numba.core import event
+stack, rows = [], []
+class Compiles(event.Listener):
+    def on_start(self, ev):
+        stack.append([ev.data["dispatcher"].py_func.__qualname__, time.perf_counter(), 0.0])
+    def on_end(self, ev):
+        name, start, callees = stack.pop()
+        seconds = time.perf_counter() - start
+        if stack:
+            stack[-1][2] += seconds
+        rows.append((name, len(stack), seconds, seconds - callees))
+event.register("numba:compile", Compiles())
+start = time.perf_counter()
+from okbc.cli import main
+main(sys.argv[1:] + ["--quiet"])
+print(json.dumps({"wall": time.perf_counter() - start, "rows": rows}))
+"""
+
+
+def breakdown() -> None:
+    with tempfile.TemporaryDirectory() as scratch:
+        env = {**os.environ, "NUMBA_CACHE_DIR": str(Path(scratch) / "cache")}
+        arguments = [*STEPS[0][1], "--out", str(Path(scratch) / "out")]
+        start = time.perf_counter()
+        done = subprocess.run([sys.executable, "-c", BREAKDOWN, *arguments], env=env,
+                              check=True, capture_output=True, text=True)  # fmt: skip
+        process = time.perf_counter() - start
+    measured = json.loads(done.stdout.splitlines()[-1])
+    rows = measured["rows"]
+    compiling = sum(seconds for _, depth, seconds, _ in rows if depth == 0)
+    print(f"cold first run ({' '.join(STEPS[0][1])}), an empty cache: {process:.1f} s in all, "
+          f"{measured['wall']:.1f} s from importing okbc.cli, {compiling:.1f} s compiling "
+          f"({len(rows)} functions)")  # fmt: skip
+    print(f"{'function':<36}{'depth':>6}{'with callees':>14}{'own':>8}")
+    for name, depth, seconds, own in sorted(rows, key=lambda row: -row[3])[:15]:
+        print(f"{name:<36}{depth:>6}{seconds:>14.2f}{own:>8.2f}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--baseline", default="c89c14d")
     parser.add_argument("--rounds", type=int, default=2)
     parser.add_argument("--registry", action="store_true")
     parser.add_argument("--workers", type=int, default=os.cpu_count())
+    parser.add_argument("--breakdown", action="store_true")
     args = parser.parse_args()
+    if args.breakdown:
+        breakdown()
+        return
     if args.registry:
         registry(args.workers)
         return

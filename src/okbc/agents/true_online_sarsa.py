@@ -32,8 +32,6 @@ from okbc.agents._kernels import (
     clear_traces,
     constant_exploration,
     next_value,
-    q_value,
-    step_size,
     trace_rows,
     traces_are_dense,
     untrace,
@@ -56,7 +54,7 @@ def update(arrays, w, scale, phi_s, active_s, a, phi_next, active_next, a_next, 
            q_is_current, n, reward, terminated, settings):  # fmt: skip
     e, q_old, traced = arrays
     p = settings[0]
-    q = q_value(phi_s, active_s, w, a)
+    q, norm, dot = active_sums(e, w, scale, phi_s, active_s, a)
     q_next = (
         0.0
         if terminated
@@ -65,12 +63,9 @@ def update(arrays, w, scale, phi_s, active_s, a, phi_next, active_next, a_next, 
     target = reward if terminated else reward + p.gamma * q_next
     delta = target - q
     decay = p.gamma * p.lam
-    alpha = step_size(settings, phi_s, active_s, a)
-    dot = 0.0  # sum_j alpha_j e_j phi_j, with the traces before this step
-    dense = every_row(active_s)
-    for k in range(active_s[0]):
-        f = k if dense else active_s[k + 1]
-        dot += scale[f] * e[f] * phi_s[f, a]
+    alpha = p.alpha
+    if p.normalize_alpha and norm > 0.0:  # step_size's normalised step
+        alpha = p.alpha / norm
     dutch = decay * alpha * dot
     step = alpha * delta
     correction = alpha * (q - q_old[0])
@@ -86,6 +81,23 @@ def update(arrays, w, scale, phi_s, active_s, a, phi_next, active_next, a_next, 
         learn_feature(e, w, scale, phi_s[f, a], f, decay, dutch, step, correction)
         k = untrace(e, traced, k)
     return delta
+
+
+@njit(cache=True)
+def active_sums(e, w, scale, phi_s, active_s, a):
+    """Q(s, a) = phi^T w, phi^T phi (the normalised step's) and sum_j scale_j e_j phi_j (the
+    traces before this step) in one pass over the active rows: each sum adds the terms
+    :func:`~okbc.agents._kernels.q_value` and :func:`~okbc.agents._kernels.step_size` add, in
+    their order, so the same bits as three passes."""
+    q = norm = dot = 0.0
+    dense = every_row(active_s)
+    for k in range(active_s[0]):
+        f = k if dense else active_s[k + 1]
+        feature = phi_s[f, a]
+        q += feature * w[f]
+        norm += feature * feature
+        dot += scale[f] * e[f] * feature
+    return q, norm, dot
 
 
 @njit(cache=True, inline="always")

@@ -549,10 +549,13 @@ def test_the_new_basis_is_compared_with_its_rivals_and_the_verdict_follows(tiny)
     ]
     assert len(ranked) == len(TASKS)
     assert all(line.rsplit(" | ", 1)[1].startswith("its defaults") for line in ranked), ranked
-    assert re.search(r"\n    - optimistic: its defaults\n", text)
-    # the grids are one sub-item per method, not one paragraph of every setting
+    # the grids are one sub-item per tuned method, not one paragraph of every setting; the
+    # methods with no grid are counted and named on one line, not listed as "its defaults"
     grids = text.split("- **Grids**", 1)[1].split("\n- **", 1)[0].splitlines()[1:]
-    assert len(grids) == len(METHODS) and all(line.startswith("    - ") for line in grids)
+    tuned = [m for m in METHODS if m.tuned]
+    assert [line.split(":")[0] for line in grids] == [f"    - {m.title}" for m in tuned]
+    assert "\n- **No grid**: 1 defaults row (" in text
+    assert "; ranked with one setting: optimistic.\n" in text
 
 
 @pytest.mark.parametrize(
@@ -708,6 +711,11 @@ def test_make_agent_is_tested_against_the_best_other_and_every_defaults_row():
         "tied with the best on 2 of 2 of the goal's tasks." in text
     )
     assert "1 of 2 (not: Fourier)" in text and "2 of 2 |" in text
+    # the shorter list is the one named: fewer than half beaten names those it beats
+    three = {"vs_defaults": [{"rival": m.key, "verdict": v} for m, v in zip(
+        METHODS[:3], ("worse", "beats it, intervals apart", "not shown different"), strict=True
+    )]}  # fmt: skip
+    assert bench.report._defaults_text(suite, three) == f"1 of 3 (only: {METHODS[1].title})"
 
 
 def test_each_suite_times_its_own_invocations_of_a_shared_folder():

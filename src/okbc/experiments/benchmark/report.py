@@ -426,25 +426,53 @@ def make_agent_section(suite: Suite, summaries: list[dict]) -> list[str]:
         report = s["report"]
         best = report["vs_best_other"]
 
-        def defaults_text(block_numbers):
-            missed = [
-                suite.method(d["rival"]).title
-                for d in block_numbers["vs_defaults"]
-                if d["verdict"] not in BETTER
-            ]
-            count = f"{block_numbers['defaults_beaten']} of {len(block_numbers['vs_defaults'])}"
-            return count + (f" (not: {'; '.join(missed)})" if missed else "")
-
         line = (
             f"| {titles[s['task']]} | {s['rank']} | {suite.method(best['rival']).title}, "
             f"{_difference_text(best)}, {best['p_holm']:.2g}, {best['verdict']} | "
-            f"{defaults_text(report)} |"
+            f"{_defaults_text(suite, report)} |"
         )
         for b in blocks[1:]:
             other = s[b]["vs_best_other"]
-            line += f" {_difference_text(other)}, {other['verdict']}; {defaults_text(s[b])} |"
+            line += (
+                f" {_difference_text(other)}, {other['verdict']}; {_defaults_text(suite, s[b])} |"
+            )
         lines.append(line)
     return [*lines, ""]
+
+
+def _defaults_text(suite: Suite, block_numbers: dict) -> str:
+    """How many defaults rows make_agent is better than, and the shorter list by name: the rows
+    it is not better than, or (when it beats fewer than half) the ones it is; none named at 0
+    or all."""
+    rows = block_numbers["vs_defaults"]
+    beaten = [d["verdict"] in BETTER for d in rows]
+    count = f"{sum(beaten)} of {len(rows)}"
+    if sum(beaten) in (0, len(rows)):
+        return count
+    name_beaten = 2 * sum(beaten) < len(rows)
+    named = [
+        suite.method(d["rival"]).title.removesuffix(": defaults")
+        for d, b in zip(rows, beaten, strict=True)
+        if b == name_beaten
+    ]
+    return f"{count} ({'only' if name_beaten else 'not'}: {'; '.join(named)})"
+
+
+def _one_setting_text(suite: Suite) -> list[str]:
+    """The protocol's line for the methods with no grid: each tuned method's defaults row, and
+    the methods that are one setting."""
+    parts = []
+    defaults = sum(1 for m in suite.methods if m.defaults_of and not m.ranked)
+    if defaults:
+        parts.append(
+            f"{defaults} defaults row{'s' * (defaults != 1)} (every tuned method once more "
+            "with its basis's and learner's defaults, its fixed settings kept; unranked, "
+            "beside its tuned row)"
+        )
+    single = [m.title for m in suite.methods if not m.tuned and m.ranked]
+    if single:
+        parts.append(f"ranked with one setting: {'; '.join(single)}")
+    return [f"- **No grid**: {'; '.join(parts)}."] if parts else []
 
 
 def _difference_text(r: dict) -> str:
@@ -636,7 +664,8 @@ def write_report(
         "not the bound 0.6) and velocity [-0.07, 0.07]. "
         f"Cart-Pole episodes stop at {CARTPOLE_CAP:,} steps; the other tasks at 10,000.",
         "- **Grids** (every combination; online LSPI keeps at most 128 features):",
-        *(f"    - {m.title}: {setting_text(m.grid)}" for m in suite.methods),
+        *(f"    - {m.title}: {setting_text(m.grid)}" for m in suite.methods if m.tuned),
+        *_one_setting_text(suite),
         f"- **Development beyond the grid**: {DEVELOPMENT}.",
         f"- **Not run**: {NOT_RUN}.\n",
         *changes,

@@ -12,7 +12,14 @@ import pytest
 from okbc import cli
 from okbc.experiments import benchmark as bench
 from okbc.experiments.benchmark import any_task
-from okbc.experiments.benchmark.protocol import Method, Protocol, Suite, Task, experiment
+from okbc.experiments.benchmark.protocol import (
+    DEVELOPED,
+    Method,
+    Protocol,
+    Suite,
+    Task,
+    experiment,
+)
 from okbc.experiments.config import Experiment
 from okbc.experiments.results import Results
 from okbc.experiments.statistics import decimals_for, interval_text
@@ -88,6 +95,8 @@ def test_the_report_normalises_make_agent_between_random_and_the_best_reference(
         if score < any_task.GOAL:
             assert f"{any_task.GOAL - score:.2f} short" in text
     assert "This is the short check" in text  # not the full protocol
+    # make_agent's development runs are stated, as the benchmark states every method's
+    assert f"counted as the benchmark counts it: {DEVELOPED['make_agent']} of" in text
 
 
 def test_a_diverged_run_counts_as_the_tasks_worst_return():

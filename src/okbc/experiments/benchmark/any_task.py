@@ -33,6 +33,7 @@ from okbc.agents.recommended import ABLATIONS
 from okbc.envs.pendulum import MAX_SPEED, TORQUES
 from okbc.envs.puddle_world import PUDDLE_COST, PUDDLE_RADIUS
 from okbc.experiments.benchmark.protocol import (
+    DEVELOPED,
     HASHED_TILES,
     MAKE_AGENT,
     METHODS,
@@ -241,7 +242,9 @@ def write_report(
         f"{protocol.tuning_runs} runs from seed {TUNING_SEED} on this task, the chosen setting "
         f"run {protocol.report_runs} times from seed {REPORT_SEED}. make_agent and its "
         "ablations: one setting each, no tuning (their tuning runs only measure them and "
-        "count for nothing). Normalised: 0 = a uniform random policy's mean, 1 = the best "
+        "count for nothing); make_agent's own development, counted as the benchmark counts "
+        f"it: {DEVELOPED[MAKE_AGENT.key]} of this suite's tasks, seeds no report draws. "
+        "Normalised: 0 = a uniform random policy's mean, 1 = the best "
         "reference's; intervals are bootstrap 95% (BCa) over per-run means. A diverged run's "
         "missing episodes count as the task's worst return.",
         "",

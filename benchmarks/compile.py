@@ -43,7 +43,8 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from _baseline import ROOT, checked_out
+
 RUN = ["run", "--episodes", "5", "--runs", "1"]
 TRUE_ONLINE = "true_online_sarsa_lambda"
 STEPS = [  # (label, arguments); each after the previous ones, in one cache
@@ -171,12 +172,9 @@ def main() -> None:
         return
     with tempfile.TemporaryDirectory() as scratch:
         scratch = Path(scratch)
-        baseline = scratch / "baseline"
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(baseline),
-                        args.baseline], check=True, capture_output=True)  # fmt: skip
         this = scratch / "this" / "src"
         shutil.copytree(ROOT / "src", this, ignore=shutil.ignore_patterns("__pycache__"))
-        try:
+        with checked_out(args.baseline, scratch / "baseline") as baseline:
             trees = {args.baseline: baseline / "src", "this tree": this}
             times: dict[tuple[str, str], list[float]] = {}
             for round_ in range(args.rounds):
@@ -188,9 +186,6 @@ def main() -> None:
                                 edited.write(f"# edited in round {round_}\n")
                         seconds = timed_command(source, cache, scratch / "out", arguments)
                         times.setdefault((name, label), []).append(seconds)
-        finally:
-            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force",
-                            str(baseline)], check=False)  # fmt: skip
     old, new = trees
     print(f"Seconds, median of {args.rounds} rounds (each round: an empty cache, then in order)")
     print(f"{'':<28}{old:>12}{new:>12}{'ratio':>8}")

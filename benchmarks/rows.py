@@ -29,7 +29,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from _baseline import ROOT, checked_out
+
 REPORT_SEED, RUN = 0, 1
 # The settings that make a task of the benchmark (the rest are the method's): a row's name
 TASK_SETTINGS = ("reward", "time_limit", "reward_scale", "reward_shift", "random_start")
@@ -95,26 +96,15 @@ def main() -> None:
     rows = report_rows(args.results, args.episodes, tasks, args.match)
     if not rows:
         parser.error(f"no report-block unit in {args.results / 'units'}")
-    with tempfile.TemporaryDirectory() as tmp:
-        base = Path(tmp) / "baseline"
-        subprocess.run(
-            ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(base), args.baseline],
-            check=True, capture_output=True,
-        )  # fmt: skip
-        try:
-            trees = {args.baseline: base / "src", "this tree": ROOT / "src"}
-            # a first pass compiles every row in each tree's cache, untimed
-            rounds = {name: [] for name in trees}
-            for round_ in range(args.rounds + 1):
-                for i, (name, source) in enumerate(trees.items()):
-                    got = measure(source, Path(tmp) / f"cache-{i}", rows)
-                    if round_:
-                        rounds[name].append(got)
-        finally:
-            subprocess.run(
-                ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(base)],
-                check=False, capture_output=True,
-            )  # fmt: skip
+    with tempfile.TemporaryDirectory() as tmp, checked_out(args.baseline, Path(tmp) / "b") as b:
+        trees = {args.baseline: b / "src", "this tree": ROOT / "src"}
+        # a first pass compiles every row in each tree's cache, untimed
+        rounds = {name: [] for name in trees}
+        for round_ in range(args.rounds + 1):
+            for i, (name, source) in enumerate(trees.items()):
+                got = measure(source, Path(tmp) / f"cache-{i}", rows)
+                if round_:
+                    rounds[name].append(got)
     old, new = trees
     print(f"{'row':<96}{old:>12}{'this tree':>12}{'ratio':>7}{'steps':>10}  same")
     ratios, missing = {}, []

@@ -36,7 +36,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from _baseline import ROOT, checked_out
+
 MOUNTAIN_CAR, ACROBOT = "okbc/MountainCar-RLGlue-v0", "okbc/Acrobot-RLGlue-v0"
 LOCAL_GAUSSIANS = "levels=1, eta=0.0, normalized=False, new_weight='zero', k_min=0.9"
 WORKLOADS = {  # name -> (task, agent, episodes after the first)
@@ -108,38 +109,27 @@ def main() -> None:
     parser.add_argument("--seeds", default="0,7", help="comma-separated agent seeds")
     parser.add_argument("--rounds", type=int, default=2)
     args = parser.parse_args()
-    with tempfile.TemporaryDirectory() as tmp:
-        base = Path(tmp) / "baseline"
-        subprocess.run(
-            ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(base), args.baseline],
-            check=True, capture_output=True,
-        )  # fmt: skip
-        try:
-            trees = {args.baseline: base / "src", "this tree": ROOT / "src"}
-            header = f"{'workload':>22} {'seed':>4} {'tree':>12} {'features':>9} {'steps':>9}"
-            print(f"{header} {'steps/s':>9} {'ratio':>6}")
-            for workload in args.workloads.split(","):
-                for seed in (int(s) for s in args.seeds.split(",")):
-                    for _ in range(args.rounds):
-                        got = {
-                            name: measure(workload, src, Path(tmp) / f"cache-{i}", seed)
-                            for i, (name, src) in enumerate(trees.items())
-                        }
-                        rates = {k: v["steps"] / v["seconds"] for k, v in got.items()}
-                        for name, result in got.items():
-                            print(
-                                f"{workload:>22} {seed:>4} {name:>12} {result['features']:>9,} "
-                                f"{result['steps']:>9,} {rates[name]:>9,.0f} "
-                                f"{rates[name] / rates[args.baseline]:>6.2f}"
-                            )
-                        first, second = ({k: v for k, v in r.items() if k != "seconds"}
-                                         for r in got.values())  # fmt: skip
-                        print(f"{'':>22} same episodes, features and weights: {first == second}")
-        finally:
-            subprocess.run(
-                ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(base)],
-                check=False, capture_output=True,
-            )  # fmt: skip
+    with tempfile.TemporaryDirectory() as tmp, checked_out(args.baseline, Path(tmp) / "b") as b:
+        trees = {args.baseline: b / "src", "this tree": ROOT / "src"}
+        header = f"{'workload':>22} {'seed':>4} {'tree':>12} {'features':>9} {'steps':>9}"
+        print(f"{header} {'steps/s':>9} {'ratio':>6}")
+        for workload in args.workloads.split(","):
+            for seed in (int(s) for s in args.seeds.split(",")):
+                for _ in range(args.rounds):
+                    got = {
+                        name: measure(workload, src, Path(tmp) / f"cache-{i}", seed)
+                        for i, (name, src) in enumerate(trees.items())
+                    }
+                    rates = {k: v["steps"] / v["seconds"] for k, v in got.items()}
+                    for name, result in got.items():
+                        print(
+                            f"{workload:>22} {seed:>4} {name:>12} {result['features']:>9,} "
+                            f"{result['steps']:>9,} {rates[name]:>9,.0f} "
+                            f"{rates[name] / rates[args.baseline]:>6.2f}"
+                        )
+                    first, second = ({k: v for k, v in r.items() if k != "seconds"}
+                                     for r in got.values())  # fmt: skip
+                    print(f"{'':>22} same episodes, features and weights: {first == second}")
 
 
 if __name__ == "__main__":

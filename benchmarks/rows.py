@@ -6,11 +6,12 @@ A row is one ranked method on one task, as a results folder's report block ran i
 run 1 on seed 0 whose label is the method's): its experiment is rerun here for ``--episodes``
 episodes in each tree, the first episode (the compile) left out of the time. Each tree runs
 every row in one process with its own numba cache; the trees alternate, ``--rounds`` times, and
-a row's ratio is the median over rounds of this tree's steps per second over the baseline's. A
+a row's ratio is the median over rounds of this tree's steps per second over the baseline's
+(each pass's figure the fastest of ``--repeats`` runs, which resists interference). A
 row the baseline cannot build (a setting or method added since) is reported as such.
 
     python benchmarks/rows.py results/benchmark-full --baseline f4df204 [--episodes 6]
-        [--rounds 2] [--tasks mountain_car,acrobot] [--match Fourier]
+        [--rounds 2] [--repeats 1] [--tasks mountain_car,acrobot] [--match Fourier]
 
 The baseline is checked out with ``git worktree`` into a temporary folder and imported through
 ``PYTHONPATH`` by this interpreter (same packages). "Same" says whether both trees' episodes
@@ -39,17 +40,22 @@ MEASURE = """
 import json, sys
 import numpy as np
 from okbc.experiments.runner import learn_run
+repeats = int(sys.argv[1])
 for line in sys.stdin:
     row = json.loads(line)
-    try:
-        _, records = learn_run(row["experiment"], row["run"])
-    except Exception as exc:  # a row this tree cannot build
-        print(json.dumps({"row": row["row"], "error": f"{type(exc).__name__}: {exc}"[:200]}))
-        continue
-    steps, seconds = records["steps"][1:], records["seconds"][1:]
-    print(json.dumps({"row": row["row"], "steps": float(np.nansum(steps)),
-                      "seconds": float(np.nansum(seconds)),
-                      "lengths": records["steps"].tolist()}), flush=True)
+    fastest = None
+    for _ in range(repeats):  # the fastest of the repeats: interference only slows a run down
+        try:
+            _, records = learn_run(row["experiment"], row["run"])
+        except Exception as exc:  # a row this tree cannot build
+            fastest = {"row": row["row"], "error": f"{type(exc).__name__}: {exc}"[:200]}
+            break
+        steps, seconds = records["steps"][1:], records["seconds"][1:]
+        timed = {"row": row["row"], "steps": float(np.nansum(steps)),
+                 "seconds": float(np.nansum(seconds)), "lengths": records["steps"].tolist()}
+        if fastest is None or timed["seconds"] < fastest["seconds"]:
+            fastest = timed
+    print(json.dumps(fastest), flush=True)
 """
 
 
@@ -73,10 +79,11 @@ def report_rows(results: Path, episodes: int, tasks: set[str], match: str = "") 
     return [rows[key] for key in sorted(rows)]
 
 
-def measure(source: Path, cache: Path, rows: list[dict]) -> dict[str, dict]:
+def measure(source: Path, cache: Path, rows: list[dict], repeats: int) -> dict[str, dict]:
     env = {**os.environ, "PYTHONPATH": str(source), "NUMBA_CACHE_DIR": str(cache)}
     done = subprocess.run(
-        [sys.executable, "-c", MEASURE], input="".join(json.dumps(r) + "\n" for r in rows),
+        [sys.executable, "-c", MEASURE, str(repeats)],
+        input="".join(json.dumps(r) + "\n" for r in rows),
         env=env, check=True, capture_output=True, text=True,
     )  # fmt: skip
     measured = (json.loads(line) for line in done.stdout.splitlines() if line.startswith("{"))
@@ -89,6 +96,7 @@ def main() -> None:
     parser.add_argument("--baseline", required=True, help="a git revision")
     parser.add_argument("--episodes", type=int, default=6)
     parser.add_argument("--rounds", type=int, default=2)
+    parser.add_argument("--repeats", type=int, default=1, help="runs per row and pass (fastest)")
     parser.add_argument("--tasks", default="", help="comma-separated (default: every task)")
     parser.add_argument("--match", default="", help="text the rows' method names contain")
     args = parser.parse_args()
@@ -102,7 +110,7 @@ def main() -> None:
         rounds = {name: [] for name in trees}
         for round_ in range(args.rounds + 1):
             for i, (name, source) in enumerate(trees.items()):
-                got = measure(source, Path(tmp) / f"cache-{i}", rows)
+                got = measure(source, Path(tmp) / f"cache-{i}", rows, args.repeats)
                 if round_:
                     rounds[name].append(got)
     old, new = trees

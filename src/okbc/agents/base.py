@@ -405,8 +405,9 @@ class LinearAgent:
             elif self.prior_value == RMAX_PRIOR:  # raised by the kernels at every step
                 self.current_prior = float(settings[0]["prior_value"])
             self.episodes_done += 1
-            bar.set_postfix(steps=row["steps"], features=row["basis_size"], refresh=False)
-            bar.update(1 if steps_left is None else row["steps"])
+            if not bar.disable:  # a hidden bar's postfix is formatted for nothing
+                bar.set_postfix(steps=row["steps"], features=row["basis_size"], refresh=False)
+                bar.update(1 if steps_left is None else row["steps"])
             if steps_left is not None:
                 steps_left -= row["steps"]
             self._warn_of_growth(row["steps"])
